@@ -1,0 +1,590 @@
+"""Typed, frozen configuration of a fleet mission.
+
+Every physical quantity is in SI units in the NED frame (north, east) unless its
+docstring says otherwise. Every dataclass is frozen and keyword-only and validates
+itself in ``__post_init__``: a bad value raises :class:`ConfigError` naming the field,
+the value and what is allowed. Variants are made with :func:`dataclasses.replace`;
+:func:`config_from_dict` builds a config from plain data and rejects unknown keys.
+
+Where the paper (Arrichiello, Chiaverini, Fossen, IROS 2006) gives a value it is the
+default and the docstring cites it; where the paper is silent the default is ours
+and the docstring says so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+__all__ = [
+    "ConfigError",
+    "ControllerConfig",
+    "FleetConfig",
+    "FormationConfig",
+    "GuidanceConfig",
+    "InitialConfig",
+    "Obstacle",
+    "PathConfig",
+    "PointObstacle",
+    "PolygonObstacle",
+    "PolylineObstacle",
+    "SegmentObstacle",
+    "SimulationConfig",
+    "VesselConfig",
+    "config_from_dict",
+    "config_to_dict",
+    "obstacle_from_dict",
+]
+
+
+class ConfigError(ValueError):
+    """A configuration value is invalid; the message names the field and what is allowed."""
+
+
+Vec2 = tuple[float, float]
+Mat3 = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
+
+
+def _fail(owner: str, name: str, value: Any, allowed: str) -> None:
+    raise ConfigError(f"{owner}.{name}={value!r} is invalid: {allowed}")
+
+
+def _finite(owner: str, name: str, value: Any) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        _fail(owner, name, value, "expected a real number")
+    if not math.isfinite(x):
+        _fail(owner, name, value, "expected a finite number")
+    return x
+
+
+def _positive(owner: str, name: str, value: Any) -> None:
+    if _finite(owner, name, value) <= 0.0:
+        _fail(owner, name, value, "must be > 0")
+
+
+def _non_negative(owner: str, name: str, value: Any) -> None:
+    if _finite(owner, name, value) < 0.0:
+        _fail(owner, name, value, "must be >= 0")
+
+
+def _choice(owner: str, name: str, value: Any, allowed: Sequence[str]) -> None:
+    if value not in allowed:
+        _fail(owner, name, value, f"must be one of {list(allowed)}")
+
+
+def _vec2(owner: str, name: str, value: Any) -> Vec2:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        _fail(owner, name, value, "expected a pair of real numbers (north, east)")
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+        _fail(owner, name, value, "expected a pair of finite numbers (north, east)")
+    return (float(arr[0]), float(arr[1]))
+
+
+def _set_vec2(obj: Any, name: str) -> None:
+    object.__setattr__(obj, name, _vec2(type(obj).__name__, name, getattr(obj, name)))
+
+
+def _mat3(owner: str, name: str, value: Any) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        _fail(owner, name, value, "expected a 3x3 matrix of real numbers")
+    if arr.shape != (3, 3) or not np.all(np.isfinite(arr)):
+        _fail(owner, name, value, "expected a 3x3 matrix of finite numbers")
+    return arr
+
+
+@dataclass(frozen=True, kw_only=True)
+class VesselConfig:
+    """Rigid-body parameters of one vessel (paper eq. 8, Section IV values).
+
+    Attributes:
+        mass_matrix: M incl. added mass, [[m11,0,0],[0,m22,m23],[0,m32,m33]] in
+            kg, kg m and kg m^2. Default: the paper's CyberShip II values.
+        damping_matrix: N, linear damping, same layout, in kg/s, kg m/s, kg m^2/s.
+            Default: the paper's values.
+        hull_radius: radius of the disc that contains the hull, m. Two vessels touch
+            when their centres are closer than twice this, a vessel touches an
+            obstacle when closer than this. Not in the paper: CyberShip II is 1.255 m
+            long, so 1.0 m covers the hull with margin.
+    """
+
+    mass_matrix: Mat3 = ((25.8, 0.0, 0.0), (0.0, 33.8, 1.01), (0.0, 1.01, 2.76))
+    damping_matrix: Mat3 = ((2.0, 0.0, 0.0), (0.0, 7.0, 0.1), (0.0, 0.1, 0.5))
+    hull_radius: float = 1.0
+
+    def __post_init__(self) -> None:
+        owner = "VesselConfig"
+        m = _mat3(owner, "mass_matrix", self.mass_matrix)
+        d = _mat3(owner, "damping_matrix", self.damping_matrix)
+        structure = np.array([[1, 0, 0], [0, 1, 1], [0, 1, 1]], dtype=bool)
+        for name, mat in (("mass_matrix", m), ("damping_matrix", d)):
+            if np.any(mat[~structure] != 0.0):
+                _fail(owner, name, self.__dict__[name], "surge must be decoupled: entries (0,1),(0,2),(1,0),(2,0) must be 0")
+        if not np.allclose(m, m.T) or np.any(np.linalg.eigvalsh(m) <= 0.0):
+            _fail(owner, "mass_matrix", self.mass_matrix, "must be symmetric positive definite (non-positive mass or inertia?)")
+        if np.any(np.linalg.eigvalsh(0.5 * (d + d.T)) <= 0.0):
+            _fail(owner, "damping_matrix", self.damping_matrix, "its symmetric part must be positive definite")
+        object.__setattr__(self, "mass_matrix", tuple(tuple(float(x) for x in row) for row in m))
+        object.__setattr__(self, "damping_matrix", tuple(tuple(float(x) for x in row) for row in d))
+        _positive(owner, "hull_radius", self.hull_radius)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControllerConfig:
+    """Speed/course maneuvering controller (paper Section II-B).
+
+    The paper's law: U_d = U_NSB (1 + cos(chi_NSB - chi)) / 2,
+    tau1 = k_p1 (U_d - U) + k_i1 int(U_d - U), tau3 = k_p3 e + k_i3 int(e) - k_d3 chi_dot
+    with e = chi_NSB - chi. The paper prints the yaw gains as k_p2, k_i2, k_d2; they are
+    the gains of the loop its law calls k_p3, k_i3, k_d3.
+
+    Attributes:
+        k_p1: surge proportional gain, N s/m (paper: 40).
+        k_i1: surge integral gain, N/m (paper: 0).
+        k_p3: yaw proportional gain, N m/rad (paper: 10).
+        k_i3: yaw integral gain, N m/(rad s) (paper: 0.1).
+        k_d3: yaw derivative gain, N m s/rad (paper: 0.5). The derivative acts on the
+            measured yaw rate r, a clean stand-in for chi_dot.
+        surge_speed: "signed" feeds back sign(u) U; "unsigned" feeds back U >= 0 as
+            printed, which is positive feedback for a vessel pushed astern (it diverges
+            in a current) and is kept only to show that.
+        course_speed_threshold: below this speed over ground (m/s) the course chi is
+            ill-defined and the yaw loop steers the heading psi instead. Ours.
+        command_speed_threshold: below this commanded speed (m/s) chi_NSB is
+            ill-defined and the last course command is held. Ours.
+        surge_integral_limit: bound on |int(U_d - U)|, m. Ours.
+        yaw_integral_limit: bound on |int(e)|, rad s. Ours.
+        max_surge_force: actuator limit |tau1| <= this, N; None = unlimited (paper).
+        max_yaw_moment: actuator limit |tau3| <= this, N m; None = unlimited (paper).
+    """
+
+    k_p1: float = 40.0
+    k_i1: float = 0.0
+    k_p3: float = 10.0
+    k_i3: float = 0.1
+    k_d3: float = 0.5
+    surge_speed: Literal["signed", "unsigned"] = "signed"
+    course_speed_threshold: float = 0.3
+    command_speed_threshold: float = 0.05
+    surge_integral_limit: float = 10.0
+    yaw_integral_limit: float = 10.0
+    max_surge_force: float | None = None
+    max_yaw_moment: float | None = None
+
+    def __post_init__(self) -> None:
+        owner = "ControllerConfig"
+        for name in ("k_p1", "k_p3"):
+            _positive(owner, name, getattr(self, name))
+        for name in ("k_i1", "k_i3", "k_d3", "course_speed_threshold", "command_speed_threshold"):
+            _non_negative(owner, name, getattr(self, name))
+        for name in ("surge_integral_limit", "yaw_integral_limit"):
+            _positive(owner, name, getattr(self, name))
+        _choice(owner, "surge_speed", self.surge_speed, ("signed", "unsigned"))
+        for name in ("max_surge_force", "max_yaw_moment"):
+            if getattr(self, name) is not None:
+                _positive(owner, name, getattr(self, name))
+
+
+@dataclass(frozen=True, kw_only=True)
+class GuidanceConfig:
+    """Null-Space-based Behavioral guidance (paper Sections II-A and III).
+
+    Attributes:
+        safe_distance: d of the obstacle task, m; the task is active only closer than
+            this (paper: 15 m, for environmental obstacles and other vessels alike).
+        lambda_b: barycenter gain Lambda_b = lambda_b I, 1/s (paper: identity).
+        lambda_f: formation gain Lambda_f = lambda_f I, 1/s (paper: identity).
+        lambda_o: obstacle gain, 1/s. Not in the paper: 1 matches the other gains.
+        projection: "sequential" composes by the paper's eq. (6),
+            v = v_o + N_o (v_b + N_b v_f); "augmented" projects each task into the null
+            space of all tasks above it (strict priority).
+        priority_rule: how an environmental obstacle and another vessel are ordered.
+            "discounted" (default) sorts by effective distance, a vessel's distance
+            multiplied by ``vessel_priority_factor``: vessels get priority up to 1/0.3
+            times farther than walls, the paper's stated rationale. "literal" reads the
+            paper's sentence as printed: the vessel tasks come first when the closest
+            vessel is farther than 0.3 times the closest environmental obstacle.
+        vessel_priority_factor: the paper's 0.3.
+        max_obstacle_tasks: at most this many active avoidance tasks per vessel, closest
+            (by the priority rule) first; lower ones are dropped and counted in the
+            guidance diagnostics. Two non-parallel tasks already use both degrees of
+            freedom of a vessel. Ours.
+        activation: "distance" activates a task whenever the vessel is closer than
+            ``safe_distance`` (paper). "set_based" activates it only while, in addition,
+            the lower-priority velocity points towards the obstacle.
+        reassign_period: seconds between re-runs of the slot assignment after the
+            initial one; 0 disables re-runs. Ours.
+        reassign_hysteresis: a re-run replaces the assignment only if it lowers the
+            summed squared slot distance by more than this fraction. Ours.
+        rotation_samples: headings tried per symmetry sector by the slot assignment
+            of a circle (refined in closed form afterwards). Ours.
+    """
+
+    safe_distance: float = 15.0
+    lambda_b: float = 1.0
+    lambda_f: float = 1.0
+    lambda_o: float = 1.0
+    projection: Literal["sequential", "augmented"] = "sequential"
+    priority_rule: Literal["discounted", "literal"] = "discounted"
+    vessel_priority_factor: float = 0.3
+    max_obstacle_tasks: int = 4
+    activation: Literal["distance", "set_based"] = "distance"
+    reassign_period: float = 2.0
+    reassign_hysteresis: float = 0.25
+    rotation_samples: int = 12
+
+    def __post_init__(self) -> None:
+        owner = "GuidanceConfig"
+        for name in ("safe_distance", "lambda_b", "lambda_f", "lambda_o", "vessel_priority_factor"):
+            _positive(owner, name, getattr(self, name))
+        _non_negative(owner, "reassign_period", self.reassign_period)
+        hyst = _finite(owner, "reassign_hysteresis", self.reassign_hysteresis)
+        if not 0.0 <= hyst < 1.0:
+            _fail(owner, "reassign_hysteresis", self.reassign_hysteresis, "must be in [0, 1)")
+        _choice(owner, "projection", self.projection, ("sequential", "augmented"))
+        _choice(owner, "priority_rule", self.priority_rule, ("discounted", "literal"))
+        _choice(owner, "activation", self.activation, ("distance", "set_based"))
+        for name in ("max_obstacle_tasks", "rotation_samples"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+                _fail(owner, name, value, "must be an integer >= 1")
+
+
+FORMATION_SHAPES = ("circle", "line", "wedge")
+
+
+@dataclass(frozen=True, kw_only=True)
+class FormationConfig:
+    """Rigid formation task (paper Section III-B).
+
+    Attributes:
+        shape: "circle" (paper), "line" (line abreast, perpendicular to the path) or
+            "wedge" (a V opening backwards along the path).
+        size: half-width of the formation, m: the circle's radius (paper: 40 m), the
+            line's half-length, the wedge's half-span.
+    """
+
+    shape: Literal["circle", "line", "wedge"] = "circle"
+    size: float = 40.0
+
+    def __post_init__(self) -> None:
+        _choice("FormationConfig", "shape", self.shape, FORMATION_SHAPES)
+        _positive("FormationConfig", "size", self.size)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PathConfig:
+    """Barycenter path: a straight segment timed by a fifth-order law (paper Sec. IV).
+
+    s(t) = L (10 tau^3 - 15 tau^4 + 6 tau^5), tau = t / duration, held at the goal.
+
+    Attributes:
+        start: barycenter start (north, east), m (paper: [0, 0]).
+        goal: barycenter goal (north, east), m (paper: [200, 0]).
+        duration: time of the transfer, s (paper: 80 s).
+    """
+
+    start: Vec2 = (0.0, 0.0)
+    goal: Vec2 = (200.0, 0.0)
+    duration: float = 80.0
+
+    def __post_init__(self) -> None:
+        _set_vec2(self, "start")
+        _set_vec2(self, "goal")
+        _positive("PathConfig", "duration", self.duration)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PointObstacle:
+    """A point obstacle at ``position`` (north, east), m."""
+
+    position: Vec2
+
+    def __post_init__(self) -> None:
+        _set_vec2(self, "position")
+
+    def vertices(self) -> np.ndarray:
+        return np.array([self.position], dtype=float)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SegmentObstacle:
+    """A straight line obstacle from ``start`` to ``end`` (north, east), m."""
+
+    start: Vec2
+    end: Vec2
+
+    def __post_init__(self) -> None:
+        _set_vec2(self, "start")
+        _set_vec2(self, "end")
+        if self.start == self.end:
+            _fail("SegmentObstacle", "end", self.end, "must differ from start (use a point obstacle)")
+
+    def vertices(self) -> np.ndarray:
+        return np.array([self.start, self.end], dtype=float)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PolylineObstacle:
+    """An open chain of segments through ``vertices`` [(north, east), ...], m."""
+
+    vertices_ne: tuple[Vec2, ...]
+
+    def __post_init__(self) -> None:
+        verts = tuple(_vec2("PolylineObstacle", f"vertices_ne[{k}]", v) for k, v in enumerate(self.vertices_ne))
+        if len(verts) < 2:
+            _fail("PolylineObstacle", "vertices_ne", self.vertices_ne, "needs at least 2 vertices")
+        object.__setattr__(self, "vertices_ne", verts)
+
+    def vertices(self) -> np.ndarray:
+        return np.array(self.vertices_ne, dtype=float)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PolygonObstacle:
+    """A convex polygon through ``vertices`` [(north, east), ...], m (closed implicitly)."""
+
+    vertices_ne: tuple[Vec2, ...]
+
+    def __post_init__(self) -> None:
+        verts = tuple(_vec2("PolygonObstacle", f"vertices_ne[{k}]", v) for k, v in enumerate(self.vertices_ne))
+        if len(verts) < 3:
+            _fail("PolygonObstacle", "vertices_ne", self.vertices_ne, "needs at least 3 vertices")
+        arr = np.array(verts)
+        edges = np.roll(arr, -1, axis=0) - arr
+        nxt = np.roll(edges, -1, axis=0)
+        cross = edges[:, 0] * nxt[:, 1] - edges[:, 1] * nxt[:, 0]
+        if not (np.all(cross > 0) or np.all(cross < 0)):
+            _fail("PolygonObstacle", "vertices_ne", self.vertices_ne, "must be a strictly convex polygon (vertices in order)")
+        object.__setattr__(self, "vertices_ne", verts)
+
+    def vertices(self) -> np.ndarray:
+        return np.array(self.vertices_ne, dtype=float)
+
+
+Obstacle = PointObstacle | SegmentObstacle | PolylineObstacle | PolygonObstacle
+OBSTACLE_TYPES: dict[str, type] = {
+    "point": PointObstacle,
+    "segment": SegmentObstacle,
+    "polyline": PolylineObstacle,
+    "polygon": PolygonObstacle,
+}
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimulationConfig:
+    """Time steps and mission length.
+
+    The three rates are nested: the guidance (decision) step is a whole number of
+    maneuvering-control steps, each a whole number of physics steps.
+
+    Attributes:
+        dt: physics step of the fixed-step RK4 integrator, s. 0.01 s passes the
+            step-halving study in the README; 0.1 s diverges.
+        control_dt: step of the maneuvering controller (zero-order hold), s.
+        guidance_dt: step of the guidance / policy decision (zero-order hold), s.
+        duration: mission length, s. Ours: the transfer lasts 80 s, the remaining
+            time shows the re-formed formation holding station.
+    """
+
+    dt: float = 0.01
+    control_dt: float = 0.01
+    guidance_dt: float = 0.1
+    duration: float = 150.0
+
+    def __post_init__(self) -> None:
+        owner = "SimulationConfig"
+        for name in ("dt", "control_dt", "guidance_dt", "duration"):
+            _positive(owner, name, getattr(self, name))
+        for outer, inner in (("control_dt", "dt"), ("guidance_dt", "control_dt")):
+            ratio = getattr(self, outer) / getattr(self, inner)
+            if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+                _fail(owner, outer, getattr(self, outer), f"must be a whole multiple (>= 1) of {inner}={getattr(self, inner)}")
+
+    @property
+    def physics_steps_per_control(self) -> int:
+        return int(round(self.control_dt / self.dt))
+
+    @property
+    def control_steps_per_guidance(self) -> int:
+        return int(round(self.guidance_dt / self.control_dt))
+
+    @property
+    def guidance_steps(self) -> int:
+        """Number of guidance steps in a mission (the duration rounded up)."""
+        return int(math.ceil(self.duration / self.guidance_dt - 1e-9))
+
+
+@dataclass(frozen=True, kw_only=True)
+class InitialConfig:
+    """How the random initial configuration is drawn (the paper says only "random").
+
+    Positions are uniform in a square of half-width ``spread`` centred on the path
+    start, redrawn until every pair is at least ``min_separation`` apart; headings are
+    uniform in [-pi, pi); the vessels start at rest.
+
+    Attributes:
+        spread: half-width of the square, m.
+        min_separation: minimum initial distance between two vessels, m.
+    """
+
+    spread: float = 45.0
+    min_separation: float = 10.0
+
+    def __post_init__(self) -> None:
+        _positive("InitialConfig", "spread", self.spread)
+        _non_negative("InitialConfig", "min_separation", self.min_separation)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FleetConfig:
+    """A complete mission: fleet, controllers, guidance, world and time steps.
+
+    Attributes:
+        n_vessels: number of vessels (paper: 8).
+        current: constant environmental force w (north, east) in NED, N
+            (paper: [-10, -30] N, from sea current and wind).
+        obstacles: environmental obstacles.
+    """
+
+    n_vessels: int = 8
+    current: Vec2 = (-10.0, -30.0)
+    obstacles: tuple[Obstacle, ...] = ()
+    vessel: VesselConfig = field(default_factory=VesselConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    formation: FormationConfig = field(default_factory=FormationConfig)
+    path: PathConfig = field(default_factory=PathConfig)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    initial: InitialConfig = field(default_factory=InitialConfig)
+
+    def __post_init__(self) -> None:
+        n = self.n_vessels
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 2:
+            _fail("FleetConfig", "n_vessels", n, "must be an integer >= 2")
+        _set_vec2(self, "current")
+        obstacles = tuple(self.obstacles)
+        for k, obs in enumerate(obstacles):
+            if not isinstance(obs, tuple(OBSTACLE_TYPES.values())):
+                _fail("FleetConfig", f"obstacles[{k}]", obs, f"must be one of {[t.__name__ for t in OBSTACLE_TYPES.values()]}")
+        object.__setattr__(self, "obstacles", obstacles)
+        expected = {
+            "vessel": VesselConfig,
+            "controller": ControllerConfig,
+            "guidance": GuidanceConfig,
+            "formation": FormationConfig,
+            "path": PathConfig,
+            "simulation": SimulationConfig,
+            "initial": InitialConfig,
+        }
+        for name, cls in expected.items():
+            if not isinstance(getattr(self, name), cls):
+                _fail("FleetConfig", name, getattr(self, name), f"must be a {cls.__name__}")
+
+
+_NESTED: dict[str, type] = {
+    "vessel": VesselConfig,
+    "controller": ControllerConfig,
+    "guidance": GuidanceConfig,
+    "formation": FormationConfig,
+    "path": PathConfig,
+    "simulation": SimulationConfig,
+    "initial": InitialConfig,
+}
+
+
+def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where} must be a mapping of field names to values, got {type(data).__name__}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ConfigError(f"unknown key(s) {unknown} in {where}; allowed keys: {sorted(names)}")
+    try:
+        return cls(**data)
+    except TypeError as exc:  # e.g. a missing required field
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def obstacle_from_dict(data: Mapping[str, Any], where: str = "obstacle") -> Obstacle:
+    """Build an obstacle from ``{"type": "point"|"segment"|"polyline"|"polygon", ...}``.
+
+    Points take ``position``; segments take ``start`` and ``end``; polylines and
+    polygons take ``vertices`` (a list of (north, east) pairs).
+    """
+    if isinstance(data, tuple(OBSTACLE_TYPES.values())):
+        return data  # already built
+    if not isinstance(data, Mapping) or "type" not in data:
+        raise ConfigError(f"{where}={data!r} must be a mapping with a 'type' key, one of {sorted(OBSTACLE_TYPES)}")
+    kind = data["type"]
+    if kind not in OBSTACLE_TYPES:
+        raise ConfigError(f"{where}.type={kind!r} is invalid: must be one of {sorted(OBSTACLE_TYPES)}")
+    fields = {k: v for k, v in data.items() if k != "type"}
+    if kind in ("polyline", "polygon"):
+        allowed = {"vertices"}
+        unknown = sorted(set(fields) - allowed)
+        if unknown or "vertices" not in fields:
+            raise ConfigError(f"{where}: a {kind} takes exactly the key 'vertices' besides 'type', got {sorted(fields)}")
+        try:
+            vertices = tuple(tuple(v) for v in fields["vertices"])
+        except TypeError:
+            raise ConfigError(f"{where}.vertices={fields['vertices']!r} must be a list of (north, east) pairs") from None
+        return OBSTACLE_TYPES[kind](vertices_ne=vertices)
+    return _build(OBSTACLE_TYPES[kind], fields, where)
+
+
+def config_from_dict(data: Mapping[str, Any], base: FleetConfig | None = None) -> FleetConfig:
+    """Build a :class:`FleetConfig` from nested plain data, starting from ``base``.
+
+    Nested sections (``vessel``, ``controller``, ...) update only the keys they name.
+    Unknown keys at any level raise :class:`ConfigError` listing the allowed ones.
+    """
+    base = base if base is not None else FleetConfig()
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"config must be a mapping, got {type(data).__name__}")
+    allowed = {f.name for f in dataclasses.fields(FleetConfig)}
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise ConfigError(f"unknown key(s) {unknown} in config; allowed keys: {sorted(allowed)}")
+    changes: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in _NESTED:
+            section = getattr(base, key)
+            if isinstance(value, _NESTED[key]):
+                changes[key] = value
+                continue
+            merged = {**dataclasses.asdict(section), **dict(value)} if isinstance(value, Mapping) else value
+            changes[key] = _build(_NESTED[key], merged, f"config.{key}")
+        elif key == "obstacles":
+            if isinstance(value, Mapping | str) or not isinstance(value, Sequence):
+                raise ConfigError(f"config.obstacles must be a list of obstacles, got {type(value).__name__}")
+            changes[key] = tuple(obstacle_from_dict(o, f"config.obstacles[{k}]") for k, o in enumerate(value))
+        else:
+            changes[key] = value
+    return dataclasses.replace(base, **changes)
+
+
+def config_to_dict(config: FleetConfig) -> dict[str, Any]:
+    """Plain-data form of a config (JSON-serialisable); inverse of :func:`config_from_dict`."""
+    out = dataclasses.asdict(config)
+    obstacles = []
+    for obs in config.obstacles:
+        kind = next(k for k, t in OBSTACLE_TYPES.items() if isinstance(obs, t))
+        entry: dict[str, Any] = {"type": kind}
+        if kind in ("polyline", "polygon"):
+            entry["vertices"] = [list(v) for v in obs.vertices_ne]
+        else:
+            entry.update({k: list(v) for k, v in dataclasses.asdict(obs).items()})
+        obstacles.append(entry)
+    out["obstacles"] = obstacles
+    return out

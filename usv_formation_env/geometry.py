@@ -1,0 +1,83 @@
+"""Planar geometry shared by every layer: angles, rotations, closest points.
+
+All functions are pure and batched: leading axes broadcast, the last axis holds the
+coordinates (north, east) in metres or the angle in radians.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "closest_point_on_segments",
+    "pinv_sym2",
+    "rotation_2d",
+    "unit_or_default",
+    "wrap_angle",
+]
+
+_TWO_PI = 2.0 * np.pi
+
+
+def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
+    """Wrap angles (rad) to [-pi, pi). The one angle-difference function of the project."""
+    return np.mod(np.asarray(angle) + np.pi, _TWO_PI) - np.pi
+
+
+def rotation_2d(angle: np.ndarray | float) -> np.ndarray:
+    """Rotation matrices R(angle), shape (..., 2, 2), mapping body to NED axes."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.stack([np.stack([c, -s], axis=-1), np.stack([s, c], axis=-1)], axis=-2)
+
+
+def closest_point_on_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Closest points of segments [a, b] to points p (all broadcast), shape (..., 2).
+
+    The projection parameter is clamped to [0, 1]; a degenerate segment (a == b) is the
+    point a.
+    """
+    ab = b - a
+    length_sq = np.einsum("...i,...i->...", ab, ab)
+    t = np.einsum("...i,...i->...", p - a, ab) / np.where(length_sq > 0.0, length_sq, 1.0)
+    t = np.clip(t, 0.0, 1.0)
+    return a + t[..., None] * ab
+
+
+def unit_or_default(vec: np.ndarray, eps: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors and norms of ``vec`` (..., 2); a vector shorter than eps maps to north.
+
+    The fallback guards the obstacle task's r_hat when a vessel sits on an obstacle
+    point: any fixed unit vector keeps the task well defined there.
+    """
+    norm = np.sqrt(np.einsum("...i,...i->...", vec, vec))
+    safe = norm > eps
+    unit = np.where(safe[..., None], vec / np.where(safe, norm, 1.0)[..., None], np.array([1.0, 0.0]))
+    return unit, norm
+
+
+def pinv_sym2(mat: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
+    """Moore-Penrose pseudo-inverse of symmetric positive semi-definite 2x2 matrices.
+
+    Closed-form eigen-decomposition; eigenvalues below ``rtol`` times the largest (or
+    an absolute 1e-12) count as zero. Shape (..., 2, 2).
+    """
+    a, b, d = mat[..., 0, 0], mat[..., 0, 1], mat[..., 1, 1]
+    half_trace = 0.5 * (a + d)
+    radius = np.sqrt((0.5 * (a - d)) ** 2 + b**2)
+    lam1 = half_trace + radius
+    lam2 = half_trace - radius
+    # Eigenvector of lam1: (b, lam1 - a) or (lam1 - d, b), the better conditioned one.
+    v1 = np.stack([b, lam1 - a], axis=-1)
+    v1_alt = np.stack([lam1 - d, b], axis=-1)
+    use_alt = np.abs(lam1 - a) < np.abs(lam1 - d)
+    v1 = np.where(use_alt[..., None], v1_alt, v1)
+    n1 = np.sqrt(np.einsum("...i,...i->...", v1, v1))
+    isotropic = n1 < 1e-15
+    v1 = np.where(isotropic[..., None], np.array([1.0, 0.0]), v1 / np.where(isotropic, 1.0, n1)[..., None])
+    v2 = np.stack([-v1[..., 1], v1[..., 0]], axis=-1)
+    tol = np.maximum(rtol * np.abs(lam1), 1e-12)
+    inv1 = np.where(lam1 > tol, 1.0 / np.where(lam1 > tol, lam1, 1.0), 0.0)
+    inv2 = np.where(lam2 > tol, 1.0 / np.where(lam2 > tol, lam2, 1.0), 0.0)
+    return (
+        inv1[..., None, None] * v1[..., :, None] * v1[..., None, :] + inv2[..., None, None] * v2[..., :, None] * v2[..., None, :]
+    )

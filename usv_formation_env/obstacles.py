@@ -1,0 +1,126 @@
+"""Environmental obstacles as batched segment sets, and closest-point queries.
+
+Every obstacle (point, segment, polyline, convex polygon) is stored as up to K
+segments, padded by repeating its last segment (which leaves the minimum distance
+unchanged); points are degenerate segments. Arrays lead with the batch axis so that
+each episode of a batch may hold its own obstacle field (padding obstacles are
+marked invalid and lie infinitely far away).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import Obstacle, PolygonObstacle
+from .geometry import closest_point_on_segments, unit_or_default
+
+__all__ = ["ObstacleField", "closest_obstacle_points", "obstacle_field", "stack_fields"]
+
+
+@dataclass(frozen=True)
+class ObstacleField:
+    """Obstacles of a batch of episodes.
+
+    Attributes:
+        segments: segment end points, shape (B, O, K, 2, 2) as [..., start/end, n/e], m.
+        valid: which obstacle slots are real, shape (B, O).
+        orientation: +1 / -1 for a counter-clockwise / clockwise convex polygon (in
+            north-east axes; its inside counts as negative distance), 0 otherwise, (B, O).
+    """
+
+    segments: np.ndarray
+    valid: np.ndarray
+    orientation: np.ndarray
+
+    @property
+    def num_obstacles(self) -> int:
+        return self.segments.shape[1]
+
+
+def _obstacle_segments(obs: Obstacle) -> tuple[np.ndarray, int]:
+    verts = obs.vertices()
+    if isinstance(obs, PolygonObstacle):
+        ends = np.roll(verts, -1, axis=0)
+        edges = ends - verts
+        cross = edges[0, 0] * edges[1, 1] - edges[0, 1] * edges[1, 0]
+        return np.stack([verts, ends], axis=1), (1 if cross > 0 else -1)
+    if len(verts) == 1:
+        return np.stack([verts, verts], axis=1), 0
+    return np.stack([verts[:-1], verts[1:]], axis=1), 0
+
+
+def obstacle_field(obstacles: Sequence[Obstacle], batch_size: int = 1, max_segments: int | None = None) -> ObstacleField:
+    """The same obstacles in every episode of a batch of ``batch_size``."""
+    fields = [_obstacle_segments(o) for o in obstacles]
+    k = max([len(s) for s, _ in fields] + [1, max_segments or 1])
+    segs = np.zeros((len(fields), k, 2, 2))
+    for idx, (s, _) in enumerate(fields):
+        segs[idx, : len(s)] = s
+        segs[idx, len(s) :] = s[-1]
+    orient = np.array([o for _, o in fields], dtype=float)
+    return ObstacleField(
+        segments=np.broadcast_to(segs, (batch_size, *segs.shape)).copy(),
+        valid=np.ones((batch_size, len(fields)), dtype=bool),
+        orientation=np.broadcast_to(orient, (batch_size, len(fields))).copy(),
+    )
+
+
+def stack_fields(fields: Sequence[ObstacleField]) -> ObstacleField:
+    """Concatenate fields along the batch axis, padding obstacle and segment counts."""
+    num_obs = max(f.segments.shape[1] for f in fields)
+    num_seg = max(f.segments.shape[2] for f in fields)
+    parts = []
+    for f in fields:
+        b, o, k = f.segments.shape[:3]
+        segs = np.zeros((b, num_obs, num_seg, 2, 2))
+        segs[:, :o, :k] = f.segments
+        if k:
+            segs[:, :o, k:] = f.segments[:, :, -1:]
+        valid = np.zeros((b, num_obs), dtype=bool)
+        valid[:, :o] = f.valid
+        orient = np.zeros((b, num_obs))
+        orient[:, :o] = f.orientation
+        parts.append((segs, valid, orient))
+    return ObstacleField(
+        segments=np.concatenate([p[0] for p in parts]),
+        valid=np.concatenate([p[1] for p in parts]),
+        orientation=np.concatenate([p[2] for p in parts]),
+    )
+
+
+def closest_obstacle_points(field: ObstacleField, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Closest point of each obstacle to each vessel (paper Sec. III-C, convex obstacles).
+
+    Args:
+        field: obstacles, batch size B.
+        positions: vessel positions (north, east), m, shape (B, n, 2).
+
+    Returns:
+        points: closest obstacle points p_o, shape (B, n, O, 2).
+        distance: signed distance |p - p_o|, m, shape (B, n, O); negative inside a
+            polygon, +inf for invalid obstacle slots.
+        r_hat: unit vectors pointing from the obstacle away from it through the
+            vessel (outwards when the vessel is inside a polygon), shape (B, n, O, 2).
+    """
+    a = field.segments[:, None, :, :, 0, :]  # (B, 1, O, K, 2)
+    b = field.segments[:, None, :, :, 1, :]
+    p = positions[:, :, None, None, :]  # (B, n, 1, 1, 2)
+    cand = closest_point_on_segments(p, a, b)  # (B, n, O, K, 2)
+    diff = p - cand
+    d2 = np.einsum("...i,...i->...", diff, diff)
+    best = np.argmin(d2, axis=-1) if d2.shape[-1] else np.zeros(d2.shape[:-1], dtype=int)
+    points = np.take_along_axis(cand, best[..., None, None], axis=-2)[..., 0, :]
+    r_hat, distance = unit_or_default(positions[:, :, None, :] - points)
+    # Inside a convex polygon: every edge sees the point on its inner side.
+    edge = b - a
+    rel = p - a
+    cross = edge[..., 0] * rel[..., 1] - edge[..., 1] * rel[..., 0]  # (B, n, O, K)
+    orient = field.orientation[:, None, :]
+    inside = (orient != 0.0) & np.all(cross * orient[..., None] > 0.0, axis=-1)
+    distance = np.where(inside, -distance, distance)
+    r_hat = np.where(inside[..., None], -r_hat, r_hat)
+    distance = np.where(field.valid[:, None, :], distance, np.inf)
+    return points, distance, r_hat

@@ -1,0 +1,176 @@
+"""Run a whole mission under NSB guidance and record it (batched: B seeds at once).
+
+:func:`run_mission` is what the ``reproduce`` command, the acceptance study and the
+plots use. It records every guidance step and summarises the episode with the metrics
+of :mod:`usv_formation_env.metrics`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .config import FleetConfig
+from .geometry import wrap_angle
+from .metrics import barycenter_error, contact_pairs, control_effort, formation_error
+from .simulation import FleetSimulation, episode_seeds
+
+__all__ = ["MissionRecord", "run_mission", "summarize"]
+
+FINAL_WINDOW_S = 10.0
+"""Final metrics average over the last this many seconds of the mission."""
+
+
+@dataclass(frozen=True)
+class MissionRecord:
+    """A recorded mission of B episodes over T guidance steps (plus the initial state).
+
+    Attributes:
+        config: the mission config.
+        seeds: episode seeds, length B.
+        time: s, shape (T + 1,).
+        eta: poses, shape (T + 1, B, n, 3).
+        nu: body velocities, shape (T + 1, B, n, 3).
+        offsets: assigned formation offsets, m, shape (T + 1, B, n, 2).
+        sigma_bd: desired barycenter, m, shape (T + 1, B, 2).
+        obstacle_error: Fig. 5 quantity per vessel, m, shape (T, B, n).
+        obstacle_active: active avoidance tasks per vessel, shape (T, B, n).
+        min_vessel_distance: per vessel and step, m, shape (T, B, n).
+        min_obstacle_distance: per vessel and step, m, shape (T, B, n) (+inf: no obstacle).
+        collisions: contact onsets (pairs coming into contact) per step, shape (T, B).
+        control_effort: per step, shape (T, B).
+        obstacles: obstacle segments for drawing, shape (O, K, 2, 2) (episode 0).
+    """
+
+    config: FleetConfig
+    seeds: list[int | None]
+    time: np.ndarray
+    eta: np.ndarray
+    nu: np.ndarray
+    offsets: np.ndarray
+    sigma_bd: np.ndarray
+    obstacle_error: np.ndarray
+    obstacle_active: np.ndarray
+    min_vessel_distance: np.ndarray
+    min_obstacle_distance: np.ndarray
+    collisions: np.ndarray
+    control_effort: np.ndarray
+    obstacles: np.ndarray
+
+    @property
+    def formation_error(self) -> np.ndarray:
+        """Formation error per step, m, shape (T + 1, B)."""
+        t, b, n, _ = self.eta.shape
+        pos = self.eta[..., :2].reshape(t * b, n, 2)
+        return formation_error(pos, self.offsets.reshape(t * b, n, 2)).reshape(t, b)
+
+    @property
+    def barycenter_error(self) -> np.ndarray:
+        """Barycenter error per step, m, shape (T + 1, B)."""
+        t, b, n, _ = self.eta.shape
+        return barycenter_error(self.eta[..., :2].reshape(t * b, n, 2), self.sigma_bd.reshape(t * b, 2)).reshape(t, b)
+
+
+def run_mission(
+    config: FleetConfig,
+    seed: int | Sequence[int | None] | None = 0,
+    batch_size: int | None = None,
+    progress: Callable[[int, int], Any] | None = None,
+) -> MissionRecord:
+    """Simulate the whole mission under NSB guidance.
+
+    Args:
+        config: the mission.
+        seed: episode seeds (a sequence) or a first seed (an int, see
+            :func:`~usv_formation_env.simulation.episode_seeds`).
+        batch_size: number of episodes when ``seed`` is an int (default 1).
+        progress: called as ``progress(step, total)`` after every guidance step.
+    """
+    if batch_size is None:
+        batch_size = 1 if seed is None or isinstance(seed, int | np.integer) else len(seed)  # type: ignore[arg-type]
+    seeds = episode_seeds(seed, batch_size)
+    sim = FleetSimulation(config, batch_size=batch_size)
+    state = sim.reset(seeds)
+    steps = config.simulation.guidance_steps
+    times, etas, nus, offsets, refs = (
+        [state.time[0]],
+        [state.eta],
+        [state.nu],
+        [state.offsets],
+        [sim.barycenter_reference(state.time)[0]],
+    )
+    obs_err, obs_act, min_ves, min_obs, collisions, effort = [], [], [], [], [], []
+    prev_ves = prev_obs = None
+    hull = config.vessel.hull_radius
+    for k in range(steps):
+        out = sim.guidance(state)
+        state, record = sim.step(state, out.velocity)
+        ves, obs = contact_pairs(record.min_vessel_distance, record.min_obstacle_distance, hull)
+        onsets = (
+            ves.sum(axis=(1, 2)) + obs.sum(axis=(1, 2))
+            if prev_ves is None
+            else ((ves & ~prev_ves).sum(axis=(1, 2)) + (obs & ~prev_obs).sum(axis=(1, 2)))
+        )
+        prev_ves, prev_obs = ves, obs
+        times.append(state.time[0])
+        etas.append(state.eta)
+        nus.append(state.nu)
+        offsets.append(state.offsets)
+        refs.append(sim.barycenter_reference(state.time)[0])
+        obs_err.append(out.obstacle_error)
+        obs_act.append(out.obstacle_tasks.active.sum(axis=-1))
+        min_ves.append(record.min_vessel_distance.min(axis=-1))
+        min_obs.append(record.min_obstacle_distance.min(axis=-1, initial=np.inf))
+        collisions.append(onsets)
+        effort.append(control_effort(record.tau_mean_square))
+        if progress is not None:
+            progress(k + 1, steps)
+    return MissionRecord(
+        config=config,
+        seeds=seeds,
+        time=np.asarray(times),
+        eta=np.stack(etas),
+        nu=np.stack(nus),
+        offsets=np.stack(offsets),
+        sigma_bd=np.stack(refs),
+        obstacle_error=np.stack(obs_err),
+        obstacle_active=np.stack(obs_act),
+        min_vessel_distance=np.stack(min_ves),
+        min_obstacle_distance=np.stack(min_obs),
+        collisions=np.stack(collisions),
+        control_effort=np.stack(effort),
+        obstacles=sim.world.obstacles.segments[0],
+    )
+
+
+def summarize(record: MissionRecord, episode: int = 0) -> dict[str, Any]:
+    """Episode summary: the keys of ``metrics.json`` (finals average the last 10 s)."""
+    b = episode
+    window = record.time >= record.time[-1] - FINAL_WINDOW_S + 1e-9
+    pos = record.eta[window, b, :, :2]
+    psi = record.eta[window, b, :, 2]
+    r = record.nu[window, b, :, 2]
+    current = np.asarray(record.config.current)
+    into_current = float(np.arctan2(-current[1], -current[0]))
+    mean_heading = np.angle(np.mean(np.exp(1j * psi), axis=0))  # per vessel, rad
+    fleet_heading = float(np.angle(np.mean(np.exp(1j * psi))))
+    offset = (pos.mean(axis=1) - record.sigma_bd[window, b]).mean(axis=0)
+    min_obstacle = float(np.min(record.min_obstacle_distance[:, b]))
+    return {
+        "seed": record.seeds[b],
+        "collisions": int(record.collisions[:, b].sum()),
+        "min_vessel_distance_m": float(np.min(record.min_vessel_distance[:, b])),
+        "min_obstacle_distance_m": min_obstacle if np.isfinite(min_obstacle) else None,
+        "final_formation_error_m": float(record.formation_error[window, b].mean()),
+        "final_barycenter_error_m": float(record.barycenter_error[window, b].mean()),
+        "final_barycenter_offset_m": [float(offset[0]), float(offset[1])],
+        "final_heading_deg": float(np.degrees(fleet_heading)),
+        "final_heading_error_deg": float(np.degrees(np.max(np.abs(wrap_angle(mean_heading - into_current))))),
+        "final_max_yaw_rate_rad_s": float(np.max(np.mean(np.abs(r), axis=0))),
+        "final_peak_yaw_rate_rad_s": float(np.max(np.abs(r))),
+        "obstacle_task_active_fraction": float(np.mean(record.obstacle_active[:, b] > 0)),
+        "control_effort": float(np.mean(record.control_effort[:, b])),
+    }

@@ -1,0 +1,239 @@
+"""The fleet simulation: a batch of B episodes of n vessels, advanced one guidance step at a time.
+
+One guidance (decision) step of ``guidance_dt`` holds a command (an NED velocity per
+vessel, or thrusts) constant; inside it the maneuvering controller runs every
+``control_dt`` and RK4 integrates the dynamics every ``dt``. Every environment
+adapter, the reproduction and the benchmark go through :class:`FleetSimulation`; the
+single episode is the batch of one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .config import FleetConfig
+from .control import ControllerState, initial_controller_state, maneuvering_control
+from .dynamics import VesselModel, rk4_step
+from .geometry import unit_or_default
+from .guidance.nsb import GuidanceOutput, nsb_velocity
+from .guidance.tasks import assign_slots, quintic_path
+from .obstacles import closest_obstacle_points
+from .world import World
+
+__all__ = ["FleetSimulation", "FleetState", "StepRecord", "episode_seeds"]
+
+
+@dataclass(frozen=True)
+class FleetState:
+    """State of a batch of episodes. Arrays lead with the batch axis B.
+
+    Attributes:
+        time: mission time, s, shape (B,).
+        eta: poses [n, e, psi] (m, m, rad; psi not wrapped), shape (B, n, 3).
+        nu: body velocities [u, v, r] (m/s, m/s, rad/s), shape (B, n, 3).
+        controller: maneuvering-controller states.
+        offsets: assigned formation offsets sigma_f,d from the barycenter, m, (B, n, 2).
+        formation_angle: rotation of the formation template, rad, shape (B,).
+        assignment_time: time of the last slot (re)assignment, s, shape (B,).
+    """
+
+    time: np.ndarray
+    eta: np.ndarray
+    nu: np.ndarray
+    controller: ControllerState
+    offsets: np.ndarray
+    formation_angle: np.ndarray
+    assignment_time: np.ndarray
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Vessel positions (north, east), m, shape (B, n, 2)."""
+        return self.eta[..., :2]
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """What happened inside one guidance step, sampled at every control step.
+
+    Attributes:
+        tau_mean_square: mean of tau^2 over the step, [N^2, (N m)^2], shape (B, n, 2).
+        min_vessel_distance: smallest centre distance to each other vessel, m,
+            shape (B, n, n) (+inf on the diagonal).
+        min_obstacle_distance: smallest signed distance to each obstacle, m, (B, n, O).
+    """
+
+    tau_mean_square: np.ndarray
+    min_vessel_distance: np.ndarray
+    min_obstacle_distance: np.ndarray
+
+
+def episode_seeds(seed: int | Sequence[int | None] | None, batch_size: int) -> list[int | None]:
+    """Per-episode seeds: a sequence of B seeds, or an int s meaning [s, s+1, ..., s+B-1]."""
+    if seed is None or isinstance(seed, int | np.integer):
+        if seed is not None and isinstance(seed, bool):
+            raise TypeError("seed must be an int, a sequence of ints or None, not a bool")
+        return [None if seed is None else int(seed) + b for b in range(batch_size)]
+    seeds = list(seed)
+    if len(seeds) != batch_size:
+        raise ValueError(f"got {len(seeds)} seeds for a batch of {batch_size} episodes")
+    return [None if s is None else int(s) for s in seeds]
+
+
+class FleetSimulation:
+    """Physics, maneuvering control and NSB guidance of a batch of episodes.
+
+    Args:
+        config: the mission.
+        world: per-episode world; default: the config's, repeated ``batch_size`` times.
+        batch_size: B, used when ``world`` is not given.
+    """
+
+    def __init__(self, config: FleetConfig, world: World | None = None, batch_size: int = 1) -> None:
+        self.config = config
+        self.world = world if world is not None else World.from_config(config, batch_size)
+        if self.world.template.shape[1] != config.n_vessels:
+            raise ValueError(f"world has {self.world.template.shape[1]} vessels, config has n_vessels={config.n_vessels}")
+        self.model = VesselModel.from_config(config.vessel)
+        self.batch_size = self.world.batch_size
+        self.n_vessels = config.n_vessels
+
+    # ----------------------------------------------------------------- reset
+    def sample_initial_poses(self, seeds: Sequence[int | None]) -> np.ndarray:
+        """Random initial poses, shape (B, n, 3): see :class:`~usv_formation_env.config.InitialConfig`."""
+        init = self.config.initial
+        eta = np.zeros((self.batch_size, self.n_vessels, 3))
+        for b, seed in enumerate(seeds):
+            rng = np.random.default_rng(seed)
+            centre = self.world.path_start[b]
+            placed: list[np.ndarray] = []
+            attempts = 0
+            while len(placed) < self.n_vessels:
+                attempts += 1
+                if attempts > 100_000:
+                    raise RuntimeError(
+                        f"cannot place {self.n_vessels} vessels {init.min_separation} m apart in a square of "
+                        f"half-width {init.spread} m; increase InitialConfig.spread or lower min_separation"
+                    )
+                cand = centre + rng.uniform(-init.spread, init.spread, size=2)
+                if all(np.hypot(*(cand - q)) >= init.min_separation for q in placed):
+                    placed.append(cand)
+            eta[b, :, :2] = placed
+            eta[b, :, 2] = rng.uniform(-np.pi, np.pi, size=self.n_vessels)
+        return eta
+
+    def reset(self, seed: int | Sequence[int | None] | None = None, eta: np.ndarray | None = None) -> FleetState:
+        """Initial state: random poses from the episode seeds, or the given poses ``eta`` (B, n, 3)."""
+        if eta is None:
+            eta = self.sample_initial_poses(episode_seeds(seed, self.batch_size))
+        eta = np.array(eta, dtype=float)
+        expected = (self.batch_size, self.n_vessels, 3)
+        if eta.shape != expected:
+            raise ValueError(f"eta has shape {eta.shape}, expected {expected}")
+        time = np.zeros(self.batch_size)
+        state = FleetState(
+            time=time,
+            eta=eta,
+            nu=np.zeros_like(eta),
+            controller=initial_controller_state(eta),
+            offsets=np.zeros((self.batch_size, self.n_vessels, 2)),
+            formation_angle=self.world.path_angle.copy(),
+            assignment_time=time.copy(),
+        )
+        return self.assign_slots(state, np.ones(self.batch_size, dtype=bool), full_search=True)
+
+    # ---------------------------------------------------------- slot assignment
+    def assign_slots(self, state: FleetState, which: np.ndarray, full_search: bool = False) -> FleetState:
+        """(Re)assign formation slots for the episodes in ``which`` (B,) bool.
+
+        A full search tries ``rotation_samples`` rotations of a circle over one symmetry
+        sector; a re-run starts from the current rotation. A re-run replaces the current
+        slots only if it lowers their summed squared distance by more than
+        ``reassign_hysteresis`` (paper: "an optimization algorithm that takes care of
+        the instantaneous configuration"; the hysteresis keeps sigma_dot_f,d = 0 between
+        rare jumps).
+        """
+        guidance = self.config.guidance
+        offsets = state.offsets.copy()
+        angles = state.formation_angle.copy()
+        assigned = state.assignment_time.copy()
+        rel_all = state.positions - state.positions.mean(axis=1, keepdims=True)
+        sector = 2.0 * np.pi / self.n_vessels
+        for b in np.flatnonzero(which):
+            rel = rel_all[b]
+            template = self.world.template[b]
+            if self.world.rotate_formation:
+                if full_search:
+                    candidates = angles[b] + sector * np.arange(guidance.rotation_samples) / guidance.rotation_samples
+                else:
+                    candidates = np.array([angles[b]])
+            else:
+                candidates = np.array([self.world.path_angle[b]])
+            new_offsets, new_angle, new_cost = assign_slots(rel, template, candidates, self.world.rotate_formation)
+            if not full_search:
+                diff = rel - offsets[b]
+                if new_cost >= (1.0 - guidance.reassign_hysteresis) * float(np.sum(diff * diff)):
+                    continue
+            offsets[b], angles[b], assigned[b] = new_offsets, new_angle, state.time[b]
+        return replace(state, offsets=offsets, formation_angle=angles, assignment_time=assigned)
+
+    # -------------------------------------------------------------- guidance
+    def barycenter_reference(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """sigma_b,d and its rate at ``time`` (B,), each (B, 2)."""
+        return quintic_path(time, self.world.path_start, self.world.path_goal, self.world.path_duration)
+
+    def guidance(self, state: FleetState) -> GuidanceOutput:
+        """The NSB velocity command for the current state."""
+        sigma_bd, sigma_dot_bd = self.barycenter_reference(state.time)
+        return nsb_velocity(self.config.guidance, state.positions, state.offsets, sigma_bd, sigma_dot_bd, self.world.obstacles)
+
+    # ------------------------------------------------------------------ step
+    def step(self, state: FleetState, velocity_command: np.ndarray) -> tuple[FleetState, StepRecord]:
+        """Advance one guidance step with an NED velocity command (B, n, 2), m/s."""
+        return self._advance(state, np.asarray(velocity_command, dtype=float), thrust=False)
+
+    def step_thrust(self, state: FleetState, tau: np.ndarray) -> tuple[FleetState, StepRecord]:
+        """Advance one guidance step with direct forces [tau1 (N), tau3 (N m)], (B, n, 2).
+
+        The maneuvering controller is bypassed; its state is kept unchanged.
+        """
+        return self._advance(state, np.asarray(tau, dtype=float), thrust=True)
+
+    def _advance(self, state: FleetState, command: np.ndarray, thrust: bool) -> tuple[FleetState, StepRecord]:
+        expected = (self.batch_size, self.n_vessels, 2)
+        if command.shape != expected:
+            raise ValueError(f"command has shape {command.shape}, expected {expected}")
+        sim = self.config.simulation
+        eta, nu, ctrl = state.eta, state.nu, state.controller
+        current = self.world.current
+        tau_sq = np.zeros(expected)
+        min_ves = np.full((self.batch_size, self.n_vessels, self.n_vessels), np.inf)
+        min_obs = np.full((self.batch_size, self.n_vessels, self.world.obstacles.num_obstacles), np.inf)
+        n_ctrl = sim.control_steps_per_guidance
+        for _ in range(n_ctrl):
+            if thrust:
+                tau = command
+            else:
+                tau, ctrl = maneuvering_control(self.config.controller, eta, nu, command, ctrl, sim.control_dt)
+            tau_sq += tau * tau
+            for _ in range(sim.physics_steps_per_control):
+                eta, nu = rk4_step(self.model, eta, nu, tau, current, sim.dt)
+            pos = eta[..., :2]
+            _, ves_dist = unit_or_default(pos[:, :, None, :] - pos[:, None, :, :])
+            np.minimum(min_ves, ves_dist, out=min_ves)
+            if min_obs.shape[-1]:
+                np.minimum(min_obs, closest_obstacle_points(self.world.obstacles, pos)[1], out=min_obs)
+        diag = np.eye(self.n_vessels, dtype=bool)
+        min_ves[:, diag] = np.inf
+        new_state = replace(state, time=state.time + sim.guidance_dt, eta=eta, nu=nu, controller=ctrl)
+        period = self.config.guidance.reassign_period
+        if period > 0.0:
+            due = new_state.time - new_state.assignment_time >= period - 1e-9
+            if np.any(due):
+                new_state = self.assign_slots(
+                    replace(new_state, assignment_time=np.where(due, new_state.time, new_state.assignment_time)), due
+                )
+        record = StepRecord(tau_mean_square=tau_sq / n_ctrl, min_vessel_distance=min_ves, min_obstacle_distance=min_obs)
+        return new_state, record
