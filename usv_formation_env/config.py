@@ -24,6 +24,7 @@ import numpy as np
 __all__ = [
     "ConfigError",
     "ControllerConfig",
+    "EnvConfig",
     "FleetConfig",
     "FormationConfig",
     "GuidanceConfig",
@@ -33,12 +34,14 @@ __all__ = [
     "PointObstacle",
     "PolygonObstacle",
     "PolylineObstacle",
+    "RewardConfig",
     "SegmentObstacle",
     "SimulationConfig",
     "VesselConfig",
     "config_from_dict",
     "config_to_dict",
     "obstacle_from_dict",
+    "paper_controller",
 ]
 
 
@@ -148,18 +151,33 @@ class ControllerConfig:
     with e = chi_NSB - chi. The paper prints the yaw gains as k_p2, k_i2, k_d2; they are
     the gains of the loop its law calls k_p3, k_i3, k_d3.
 
+    Defaults differ from the paper in the yaw loop (k_p3, k_d3) and in the course lead,
+    the smallest change found that holds station in the paper's current without
+    spinning: with the paper's yaw gains the vessels spin round their set-points and
+    collide, and a linearisation of station keeping shows that with heading-only
+    steering it is unstable for every yaw gain (the README's controller study, made by
+    ``python scripts/controller_study.py``). ``paper_controller()`` returns the paper's
+    literal gains; the ``paper2006_literal`` scenario uses them.
+
     Attributes:
         k_p1: surge proportional gain, N s/m (paper: 40).
         k_i1: surge integral gain, N/m (paper: 0).
-        k_p3: yaw proportional gain, N m/rad (paper: 10).
+        k_p3: yaw proportional gain, N m/rad (paper: 10; default 25).
         k_i3: yaw integral gain, N m/(rad s) (paper: 0.1).
-        k_d3: yaw derivative gain, N m s/rad (paper: 0.5). The derivative acts on the
+        k_d3: yaw derivative gain, N m s/rad (paper: 0.5; default 8). It acts on the
             measured yaw rate r, a clean stand-in for chi_dot.
+        course_lead_gain: k_v, dimensionless. The course command is the direction of
+            v_NSB + k_v (v_NSB - p_dot) instead of v_NSB (p_dot: velocity over ground),
+            which damps the sideways drift that an underactuated hull cannot resist
+            directly; the speed command U_NSB is unchanged. 0 = the paper's law
+            (default 3).
         surge_speed: "signed" feeds back sign(u) U; "unsigned" feeds back U >= 0 as
             printed, which is positive feedback for a vessel pushed astern (it diverges
             in a current) and is kept only to show that.
-        course_speed_threshold: below this speed over ground (m/s) the course chi is
-            ill-defined and the yaw loop steers the heading psi instead. Ours.
+        course_speed_threshold: the course chi = psi + beta is ill-defined at low speed;
+            the sideslip beta is weighted by clip(u / threshold - 1, 0, 1), so the yaw
+            loop steers the heading below this surge speed (m/s) and the full course
+            above twice it. Ours.
         command_speed_threshold: below this commanded speed (m/s) chi_NSB is
             ill-defined and the last course command is held. Ours.
         surge_integral_limit: bound on |int(U_d - U)|, m. Ours.
@@ -170,9 +188,10 @@ class ControllerConfig:
 
     k_p1: float = 40.0
     k_i1: float = 0.0
-    k_p3: float = 10.0
+    k_p3: float = 25.0
     k_i3: float = 0.1
-    k_d3: float = 0.5
+    k_d3: float = 8.0
+    course_lead_gain: float = 3.0
     surge_speed: Literal["signed", "unsigned"] = "signed"
     course_speed_threshold: float = 0.3
     command_speed_threshold: float = 0.05
@@ -185,7 +204,7 @@ class ControllerConfig:
         owner = "ControllerConfig"
         for name in ("k_p1", "k_p3"):
             _positive(owner, name, getattr(self, name))
-        for name in ("k_i1", "k_i3", "k_d3", "course_speed_threshold", "command_speed_threshold"):
+        for name in ("k_i1", "k_i3", "k_d3", "course_speed_threshold", "command_speed_threshold", "course_lead_gain"):
             _non_negative(owner, name, getattr(self, name))
         for name in ("surge_integral_limit", "yaw_integral_limit"):
             _positive(owner, name, getattr(self, name))
@@ -193,6 +212,11 @@ class ControllerConfig:
         for name in ("max_surge_force", "max_yaw_moment"):
             if getattr(self, name) is not None:
                 _positive(owner, name, getattr(self, name))
+
+
+def paper_controller() -> ControllerConfig:
+    """The maneuvering controller with the paper's literal gains and no course lead."""
+    return ControllerConfig(k_p3=10.0, k_d3=0.5, course_lead_gain=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -455,6 +479,8 @@ class FleetConfig:
         current: constant environmental force w (north, east) in NED, N
             (paper: [-10, -30] N, from sea current and wind).
         obstacles: environmental obstacles.
+        reward: weights of the team reward (RL environments and evaluation).
+        env: settings of the RL environment adapters.
     """
 
     n_vessels: int = 8
@@ -467,6 +493,9 @@ class FleetConfig:
     path: PathConfig = field(default_factory=PathConfig)
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
     initial: InitialConfig = field(default_factory=InitialConfig)
+    # Defined at the end of the module: the lambdas look the classes up at call time.
+    reward: RewardConfig = field(default_factory=lambda: RewardConfig())
+    env: EnvConfig = field(default_factory=lambda: EnvConfig())
 
     def __post_init__(self) -> None:
         n = self.n_vessels
@@ -486,6 +515,8 @@ class FleetConfig:
             "path": PathConfig,
             "simulation": SimulationConfig,
             "initial": InitialConfig,
+            "reward": RewardConfig,
+            "env": EnvConfig,
         }
         for name, cls in expected.items():
             if not isinstance(getattr(self, name), cls):
@@ -588,3 +619,115 @@ def config_to_dict(config: FleetConfig) -> dict[str, Any]:
         obstacles.append(entry)
     out["obstacles"] = obstacles
     return out
+
+
+def _integer(owner: str, name: str, value: Any, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+        _fail(owner, name, value, f"must be an integer >= {low}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RewardConfig:
+    """Weights of the shared team reward and the success thresholds (all ours, not in the paper).
+
+    The reward of a guidance step is ``-sum_k weight_k * term_k`` over the named terms of
+    :func:`usv_formation_env.reward.team_reward`; each term is a function of the fleet
+    state and of what happened during the step, never of the controller that acted.
+
+    Attributes:
+        formation_error: weight of the RMS slot distance (``formation_error_m``), 1/m.
+        barycenter_error: weight of |sigma_b,d - p_b| (``barycenter_error_m``), 1/m.
+        clearance_violation: weight of the mean over vessels of
+            max(0, d - c_i) / d, with d the guidance's safe distance and c_i the
+            vessel's smallest distance to an obstacle or another vessel during the
+            step (dimensionless, in [0, 1]).
+        collision: weight per contact (a vessel pair whose hull discs overlap, or a
+            vessel touching an obstacle) during the step.
+        control_effort: weight of :func:`usv_formation_env.metrics.control_effort`
+            (forces normalised by the station-keeping thrust; dimensionless). The
+            paper's unbounded gains command kilonewtons in the first seconds, hence
+            the small default.
+        success_formation_error: an episode succeeds if it ends without collision
+            and with the formation error below this, m.
+        success_barycenter_error: ... and the barycenter error below this, m (the
+            paper's station keeping settles |w| / (k_p1 lambda_b) = 0.79 m downstream).
+    """
+
+    formation_error: float = 0.02
+    barycenter_error: float = 0.02
+    clearance_violation: float = 1.0
+    collision: float = 10.0
+    control_effort: float = 0.001
+    success_formation_error: float = 2.0
+    success_barycenter_error: float = 3.0
+
+    def __post_init__(self) -> None:
+        owner = "RewardConfig"
+        for name in ("formation_error", "barycenter_error", "clearance_violation", "collision", "control_effort"):
+            _non_negative(owner, name, getattr(self, name))
+        for name in ("success_formation_error", "success_barycenter_error"):
+            _positive(owner, name, getattr(self, name))
+
+
+ACTION_MODES = ("velocity", "residual", "thrust")
+COLLISION_HANDLING = ("penalize", "terminate")
+
+
+@dataclass(frozen=True, kw_only=True)
+class EnvConfig:
+    """Settings of the RL environment adapters (all ours, not in the paper).
+
+    One env step is one guidance step ``SimulationConfig.guidance_dt``.
+
+    Attributes:
+        action_mode: "velocity" (desired NED velocity, executed by the maneuvering
+            controller), "residual" (added to the NSB command) or "thrust" (surge
+            force and yaw moment, bypassing the maneuvering controller).
+        velocity_scale: speed of a velocity action of 1 along north or east, m/s.
+            The paper's unit gains command tens of m/s while the fleet forms up (the
+            formation error is tens of metres at the start); 60 m/s keeps the NSB
+            command unclipped over 1000 sampled starts of ``paper2006``. Larger
+            commands are scaled down along their direction (see the env docs).
+        residual_scale: speed of a residual action of 1 along north or east, m/s.
+        thrust_surge_limit: surge force of a thrust action of 1, N (3 times the
+            31.6 N that holds station against the paper's current).
+        thrust_yaw_limit: yaw moment of a thrust action of 1, N m (above the 32 N m
+            peak of the paper's yaw loop).
+        k_nearest_vessels: other vessels in each observation, nearest first
+            (padded with a zero mask when the fleet is smaller).
+        k_nearest_obstacles: obstacle points in each observation, nearest first.
+        collision_handling: "penalize" (default) keeps the episode running and
+            charges the collision term at every step of contact; "terminate" also
+            ends the episode at the first contact. Penalising is the default because
+            every reward term is a penalty: terminating would let a learner cut its
+            accumulated penalties short by crashing.
+        render_width, render_height: size of a rendered frame, pixels.
+        render_fps: frames per second of "human" rendering and of saved videos.
+    """
+
+    action_mode: Literal["velocity", "residual", "thrust"] = "velocity"
+    velocity_scale: float = 60.0
+    residual_scale: float = 2.0
+    thrust_surge_limit: float = 100.0
+    thrust_yaw_limit: float = 40.0
+    k_nearest_vessels: int = 3
+    k_nearest_obstacles: int = 2
+    collision_handling: Literal["penalize", "terminate"] = "penalize"
+    render_width: int = 640
+    render_height: int = 640
+    render_fps: int = 10
+
+    def __post_init__(self) -> None:
+        owner = "EnvConfig"
+        _choice(owner, "action_mode", self.action_mode, ACTION_MODES)
+        _choice(owner, "collision_handling", self.collision_handling, COLLISION_HANDLING)
+        for name in ("velocity_scale", "residual_scale", "thrust_surge_limit", "thrust_yaw_limit"):
+            _positive(owner, name, getattr(self, name))
+        for name in ("k_nearest_vessels", "k_nearest_obstacles"):
+            _integer(owner, name, getattr(self, name), 0)
+        for name in ("render_width", "render_height"):
+            _integer(owner, name, getattr(self, name), 16)
+        _integer(owner, "render_fps", self.render_fps, 1)
+
+
+_NESTED.update(reward=RewardConfig, env=EnvConfig)

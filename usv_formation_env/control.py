@@ -12,9 +12,14 @@ What the paper leaves implicit, and what this implementation does (each a field 
 
 - U is fed back signed, sign(u) |[u, v]|: with U >= 0 as printed, a vessel pushed
   astern by the current gets more astern thrust and diverges (``surge_speed``).
-- chi = psi + atan2(v, u) is undefined at rest; below ``course_speed_threshold`` the
-  yaw loop steers the heading psi instead of the course, which also keeps a vessel
-  that drifts astern at a set-point from turning round to chase its own drift.
+- chi = psi + atan2(v, u) is undefined at rest; the sideslip is weighted in only as
+  the surge speed u rises past ``course_speed_threshold``, so a vessel that holds
+  station, drifts sideways or astern steers its heading psi and does not turn round
+  to chase its own drift.
+- The course command is the direction of v_NSB + k_v (v_NSB - p_dot)
+  (``course_lead_gain`` k_v; 0 is the paper's law). Steering only by heading, an
+  underactuated hull in a current has no damping of its sideways drift, and station
+  keeping is unstable for any yaw gain; the lead term supplies that damping.
 - chi_NSB is undefined for a vanishing command; below ``command_speed_threshold`` the
   last course command is held.
 - The derivative acts on r (chi_dot without the sideslip-rate noise); the integrals
@@ -83,11 +88,21 @@ def maneuvering_control(
         speed_fb = np.where(u < 0.0, -speed, speed)
     else:
         speed_fb = speed
-    course = np.where(speed > config.course_speed_threshold, psi + np.arctan2(v, u), psi)
+    # Course feedback chi = psi + beta only while the vessel makes headway; the sideslip
+    # weight ramps from 0 at u = threshold to 1 at u = 2 threshold so that the measured
+    # course is continuous. Drifting sideways or astern, the yaw loop steers the heading.
+    threshold = config.course_speed_threshold
+    weight = np.clip(u / threshold - 1.0, 0.0, 1.0) if threshold > 0.0 else (u > 0.0).astype(float)
+    course = psi + weight * np.arctan2(v, np.where(u > 0.0, u, 1.0))
 
     speed_cmd = np.hypot(velocity_command[..., 0], velocity_command[..., 1])
-    defined = speed_cmd > config.command_speed_threshold
-    course_cmd = np.where(defined, np.arctan2(velocity_command[..., 1], velocity_command[..., 0]), state.course_command)
+    steer = velocity_command
+    if config.course_lead_gain > 0.0:
+        c, s = np.cos(psi), np.sin(psi)
+        ground = np.stack([c * u - s * v, s * u + c * v], axis=-1)
+        steer = velocity_command + config.course_lead_gain * (velocity_command - ground)
+    defined = np.hypot(steer[..., 0], steer[..., 1]) > config.command_speed_threshold
+    course_cmd = np.where(defined, np.arctan2(steer[..., 1], steer[..., 0]), state.course_command)
 
     error = wrap_angle(course_cmd - course)
     speed_des = speed_cmd * 0.5 * (1.0 + np.cos(error))

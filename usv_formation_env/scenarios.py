@@ -11,14 +11,18 @@ initial configuration; our choices (see the config defaults) are:
   15 m safe distance leave a 30 m wide lane, so the formation must open and re-form;
 - lambda_o = 1 1/s, dt = 0.01 s, a 150 s mission, vessels at rest with random poses
   in a 90 m square round the path start.
+
+``paper2006_literal`` is the same mission with the paper's literal maneuvering gains
+(:func:`~usv_formation_env.config.paper_controller`); it shows why the defaults differ.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from .config import ConfigError, FleetConfig, SegmentObstacle, config_from_dict, obstacle_from_dict
+from .config import ConfigError, FleetConfig, SegmentObstacle, config_from_dict, obstacle_from_dict, paper_controller
 
 __all__ = ["OVERRIDE_KEYS", "SCENARIOS", "make_config", "register_scenario"]
 
@@ -64,6 +68,12 @@ def _paper2006() -> FleetConfig:
             SegmentObstacle(start=(85.0, -75.0), end=(110.0, -30.0)),
         ),
     )
+
+
+@register_scenario("paper2006_literal")
+def _paper2006_literal() -> FleetConfig:
+    """The case study with the paper's literal maneuvering gains (it spins and collides)."""
+    return dataclasses.replace(_paper2006(), controller=paper_controller())
 
 
 OVERRIDE_KEYS = ("n_vessels", "current", "formation", "path", "obstacles", "max_time", "safe_distance", "config")
