@@ -5,6 +5,9 @@ Commands:
 - ``reproduce --out DIR [--seed S] [--scenario NAME] [--no-animation] [--max-time T]``:
   runs the scenario (default: the paper's case study ``paper2006``) under NSB guidance
   and writes the paper's Figs. 3-7 as PNG, ``mission.gif`` and ``metrics.json`` into DIR.
+- ``check [--scenario NAME] [--seeds N] [--first-seed S] [--json PATH]``: runs N seeds
+  in one batch and applies the acceptance checks of :mod:`usv_formation_env.acceptance`;
+  exit status 1 if any seed fails one.
 
 Adding a command: write ``add_arguments(parser)`` and ``run(args) -> exit code`` (import
 heavy dependencies inside ``run``) and add a :class:`Command` to :data:`COMMANDS`.
@@ -179,11 +182,66 @@ def run_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+# ------------------------------------------------------------------------------- check
+def _add_check_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="paper2006", help="registered scenario (default: paper2006)")
+    parser.add_argument("--seeds", type=int, default=20, help="number of seeds (default: 20)")
+    parser.add_argument("--first-seed", type=int, default=0, help="first seed; seeds are consecutive (default: 0)")
+    parser.add_argument("--json", type=Path, default=None, help="write per-seed results and the verdict as JSON")
+
+
+def run_check(args: argparse.Namespace) -> int:
+    """Run the scenario under NSB on many seeds (one batch) and apply the acceptance checks."""
+    from .acceptance import AcceptanceBounds, check_mission
+    from .rollout import run_mission
+
+    if args.seeds < 1:
+        raise ConfigError(f"--seeds={args.seeds} is invalid: must be >= 1")
+    config = make_config(args.scenario)
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    start = time.perf_counter()
+    with progress_reporter(f"{args.scenario}, {len(seeds)} seeds") as progress:
+        record = run_mission(config, seed=seeds, progress=progress)
+    results = check_mission(record)
+    names = list(results[0]["checks"])
+    header = f"{'seed':>5} {'coll':>4} {'min ves (m)':>11} {'min obs (m)':>11} {'form (m)':>8} {'bary (m)':>8} {'hdg err':>7} {'max |r|':>8}  failed"
+    print(header)
+    for r in results:
+        failed = [k for k, ok in r["checks"].items() if not ok]
+        print(
+            f"{r['seed']:>5} {r['collisions']:>4} {_fmt(r['min_vessel_distance_m']):>11} {_fmt(r['min_obstacle_distance_m']):>11} "
+            f"{_fmt(r['final_formation_error_m'], digits=3):>8} {_fmt(r['final_barycenter_error_m'], digits=3):>8} "
+            f"{_fmt(r['final_heading_error_deg'], digits=1):>7} {_fmt(r['final_max_yaw_rate_rad_s'], digits=4):>8}  {', '.join(failed) or '-'}"
+        )
+    passed = all(r["passed"] for r in results)
+    expected = results[0]["expected_offset_m"]
+    print(
+        f"{sum(r['passed'] for r in results)}/{len(results)} seeds pass all checks ({', '.join(names)}); "
+        f"expected barycenter offset {expected:.3f} m along w; {time.perf_counter() - start:.1f} s"
+    )
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        payload = {
+            "scenario": args.scenario,
+            "seeds": seeds,
+            "bounds": AcceptanceBounds().__dict__,
+            "passed": passed,
+            "episodes": results,
+        }
+        args.json.write_text(json.dumps(_json_safe(payload), indent=2, allow_nan=False) + "\n")
+    return 0 if passed else 1
+
+
 COMMANDS: dict[str, Command] = {
     "reproduce": Command(
         help="run the paper's case study under NSB and write Figs. 3-7, an animation and metrics.json",
         add_arguments=_add_reproduce_arguments,
         run=run_reproduce,
+    ),
+    "check": Command(
+        help="run a scenario under NSB on many seeds and apply the case study's acceptance checks",
+        add_arguments=_add_check_arguments,
+        run=run_check,
     ),
 }
 """Subcommands by name; add an entry to add a command."""

@@ -155,7 +155,9 @@ class ControllerConfig:
     the smallest change found that holds station in the paper's current without
     spinning: with the paper's yaw gains the vessels spin round their set-points and
     collide, and a linearisation of station keeping shows that with heading-only
-    steering it is unstable for every yaw gain (the README's controller study, made by
+    steering it is unstable for the paper's gains and at best lightly damped (damping
+    ratio below 0.1) for any yaw gains, while the course lead brings it to 0.4 (the
+    README's controller study, made by
     ``python scripts/controller_study.py``). ``paper_controller()`` returns the paper's
     literal gains; the ``paper2006_literal`` scenario uses them.
 
@@ -685,14 +687,16 @@ class EnvConfig:
             force and yaw moment, bypassing the maneuvering controller).
         velocity_scale: speed of a velocity action of 1 along north or east, m/s.
             The paper's unit gains command tens of m/s while the fleet forms up (the
-            formation error is tens of metres at the start); 60 m/s keeps the NSB
-            command unclipped over 1000 sampled starts of ``paper2006``. Larger
-            commands are scaled down along their direction (see the env docs).
+            formation error is tens of metres at the start) and in the funnel of
+            ``paper2006``: the largest NSB command component over whole episodes has
+            median 47.5 m/s and maximum 63.2 m/s over seeds 0-199, so with 60 m/s
+            the NSB baseline saturates in one step of one of those 200 episodes.
+            Larger commands are shrunk along their direction (the course is kept).
         residual_scale: speed of a residual action of 1 along north or east, m/s.
         thrust_surge_limit: surge force of a thrust action of 1, N (3 times the
             31.6 N that holds station against the paper's current).
-        thrust_yaw_limit: yaw moment of a thrust action of 1, N m (above the 32 N m
-            peak of the paper's yaw loop).
+        thrust_yaw_limit: yaw moment of a thrust action of 1, N m (the default yaw
+            loop's moment for a 1.6 rad course error, k_p3 = 25 N m/rad).
         k_nearest_vessels: other vessels in each observation, nearest first
             (padded with a zero mask when the fleet is smaller).
         k_nearest_obstacles: obstacle points in each observation, nearest first.

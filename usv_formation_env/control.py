@@ -18,8 +18,9 @@ What the paper leaves implicit, and what this implementation does (each a field 
   to chase its own drift.
 - The course command is the direction of v_NSB + k_v (v_NSB - p_dot)
   (``course_lead_gain`` k_v; 0 is the paper's law). Steering only by heading, an
-  underactuated hull in a current has no damping of its sideways drift, and station
-  keeping is unstable for any yaw gain; the lead term supplies that damping.
+  underactuated hull in a current has almost no damping of its sideways drift: station
+  keeping is unstable with the paper's yaw gains and lightly damped with any others
+  (:mod:`usv_formation_env.analysis`); the lead term supplies that damping.
 - chi_NSB is undefined for a vanishing command; below ``command_speed_threshold`` the
   last course command is held.
 - The derivative acts on r (chi_dot without the sideslip-rate noise); the integrals
