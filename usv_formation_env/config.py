@@ -421,17 +421,25 @@ class SimulationConfig:
         guidance_dt: step of the guidance / policy decision (zero-order hold), s.
         duration: mission length, s. Ours: the transfer lasts 80 s, the remaining
             time shows the re-formed formation holding station.
+        backend: how the control and physics steps inside a guidance step run:
+            "numpy" (broadcast over the batch), "numba" (the same elementwise functions
+            compiled, about 30x faster for one episode; needs numba) or "auto" (numba if
+            it is installed, else numpy). Both agree to round-off at every step; over a
+            whole mission the round-off differences can grow where the task switching
+            makes the trajectory sensitive.
     """
 
     dt: float = 0.01
     control_dt: float = 0.01
     guidance_dt: float = 0.1
     duration: float = 150.0
+    backend: Literal["auto", "numpy", "numba"] = "auto"
 
     def __post_init__(self) -> None:
         owner = "SimulationConfig"
         for name in ("dt", "control_dt", "guidance_dt", "duration"):
             _positive(owner, name, getattr(self, name))
+        _choice(owner, "backend", self.backend, ("auto", "numpy", "numba"))
         for outer, inner in (("control_dt", "dt"), ("guidance_dt", "control_dt")):
             ratio = getattr(self, outer) / getattr(self, inner)
             if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:

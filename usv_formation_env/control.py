@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import ControllerConfig
-from .geometry import wrap_angle
+from .geometry import select, wrap_angle
 
 __all__ = ["ControllerState", "initial_controller_state", "maneuvering_control"]
 
@@ -61,6 +61,64 @@ def initial_controller_state(eta: np.ndarray) -> ControllerState:
     return ControllerState(surge_integral=zeros, yaw_integral=zeros.copy(), course_command=eta[..., 2].copy())
 
 
+def controller_gains(config: ControllerConfig) -> tuple[float, ...]:
+    """The controller's parameters as the flat tuple that :func:`course_speed_control` takes."""
+    return (
+        config.k_p1,
+        config.k_i1,
+        config.k_p3,
+        config.k_i3,
+        config.k_d3,
+        config.course_lead_gain,
+        1.0 if config.surge_speed == "signed" else 0.0,
+        max(config.course_speed_threshold, 1e-9),
+        config.command_speed_threshold,
+        config.surge_integral_limit,
+        config.yaw_integral_limit,
+        np.inf if config.max_surge_force is None else config.max_surge_force,
+        np.inf if config.max_yaw_moment is None else config.max_yaw_moment,
+    )
+
+
+def course_speed_control(gains, psi, u, v, r, cmd_n, cmd_e, surge_int, yaw_int, course_held, dt):
+    """The speed/course law for one vessel and one control step, elementwise.
+
+    Args (floats or broadcasting arrays): ``gains`` from :func:`controller_gains`;
+    heading psi (rad); body velocities u, v (m/s), r (rad/s); commanded NED velocity
+    cmd_n, cmd_e (m/s); the controller state (surge integral (m), yaw integral (rad s),
+    held course command (rad)); the control step dt (s). The same source runs broadcast
+    over numpy arrays and compiled per vessel by :mod:`usv_formation_env.kernels`.
+
+    Returns:
+        (tau1 (N), tau3 (N m), surge integral, yaw integral, course command).
+    """
+    k_p1, k_i1, k_p3, k_i3, k_d3, lead, signed, threshold, cmd_threshold, surge_lim, yaw_lim, max_tau1, max_tau3 = gains
+    speed = np.hypot(u, v)
+    speed_fb = select((signed > 0.5) & (u < 0.0), -speed, speed)
+    # Course feedback chi = psi + beta only while the vessel makes headway; the sideslip
+    # weight ramps from 0 at u = threshold to 1 at u = 2 threshold so that the measured
+    # course is continuous. Drifting sideways or astern, the yaw loop steers the heading.
+    weight = np.minimum(np.maximum(u / threshold - 1.0, 0.0), 1.0)
+    course = psi + weight * np.arctan2(v, select(u > 0.0, u, 1.0))
+
+    speed_cmd = np.hypot(cmd_n, cmd_e)
+    # Course lead: steer along v_NSB + k_v (v_NSB - p_dot), p_dot the velocity over ground.
+    c = np.cos(psi)
+    s = np.sin(psi)
+    steer_n = cmd_n + lead * (cmd_n - (c * u - s * v))
+    steer_e = cmd_e + lead * (cmd_e - (s * u + c * v))
+    defined = np.hypot(steer_n, steer_e) > cmd_threshold
+    course_cmd = select(defined, np.arctan2(steer_e, steer_n), course_held)
+
+    error = wrap_angle(course_cmd - course)
+    speed_error = speed_cmd * 0.5 * (1.0 + np.cos(error)) - speed_fb
+    surge_int = np.minimum(np.maximum(surge_int + dt * speed_error, -surge_lim), surge_lim)
+    yaw_int = np.minimum(np.maximum(yaw_int + dt * error, -yaw_lim), yaw_lim)
+    tau1 = np.minimum(np.maximum(k_p1 * speed_error + k_i1 * surge_int, -max_tau1), max_tau1)
+    tau3 = np.minimum(np.maximum(k_p3 * error + k_i3 * yaw_int - k_d3 * r, -max_tau3), max_tau3)
+    return tau1, tau3, surge_int, yaw_int, course_cmd
+
+
 def maneuvering_control(
     config: ControllerConfig,
     eta: np.ndarray,
@@ -69,7 +127,7 @@ def maneuvering_control(
     state: ControllerState,
     dt: float,
 ) -> tuple[np.ndarray, ControllerState]:
-    """Forces for one control step and the updated controller state.
+    """Forces for one control step and the updated controller state, for batch-first arrays.
 
     Args:
         config: controller gains and options.
@@ -82,41 +140,18 @@ def maneuvering_control(
     Returns:
         tau of shape (B, n, 2) as [tau1 (N), tau3 (N m)], and the new state.
     """
-    u, v, r = nu[..., 0], nu[..., 1], nu[..., 2]
-    psi = eta[..., 2]
-    speed = np.hypot(u, v)
-    if config.surge_speed == "signed":
-        speed_fb = np.where(u < 0.0, -speed, speed)
-    else:
-        speed_fb = speed
-    # Course feedback chi = psi + beta only while the vessel makes headway; the sideslip
-    # weight ramps from 0 at u = threshold to 1 at u = 2 threshold so that the measured
-    # course is continuous. Drifting sideways or astern, the yaw loop steers the heading.
-    threshold = config.course_speed_threshold
-    weight = np.clip(u / threshold - 1.0, 0.0, 1.0) if threshold > 0.0 else (u > 0.0).astype(float)
-    course = psi + weight * np.arctan2(v, np.where(u > 0.0, u, 1.0))
-
-    speed_cmd = np.hypot(velocity_command[..., 0], velocity_command[..., 1])
-    steer = velocity_command
-    if config.course_lead_gain > 0.0:
-        c, s = np.cos(psi), np.sin(psi)
-        ground = np.stack([c * u - s * v, s * u + c * v], axis=-1)
-        steer = velocity_command + config.course_lead_gain * (velocity_command - ground)
-    defined = np.hypot(steer[..., 0], steer[..., 1]) > config.command_speed_threshold
-    course_cmd = np.where(defined, np.arctan2(steer[..., 1], steer[..., 0]), state.course_command)
-
-    error = wrap_angle(course_cmd - course)
-    speed_des = speed_cmd * 0.5 * (1.0 + np.cos(error))
-    speed_error = speed_des - speed_fb
-
-    surge_int = np.clip(state.surge_integral + dt * speed_error, -config.surge_integral_limit, config.surge_integral_limit)
-    yaw_int = np.clip(state.yaw_integral + dt * error, -config.yaw_integral_limit, config.yaw_integral_limit)
-
-    tau1 = config.k_p1 * speed_error + config.k_i1 * surge_int
-    tau3 = config.k_p3 * error + config.k_i3 * yaw_int - config.k_d3 * r
-    if config.max_surge_force is not None:
-        tau1 = np.clip(tau1, -config.max_surge_force, config.max_surge_force)
-    if config.max_yaw_moment is not None:
-        tau3 = np.clip(tau3, -config.max_yaw_moment, config.max_yaw_moment)
+    tau1, tau3, surge_int, yaw_int, course_cmd = course_speed_control(
+        controller_gains(config),
+        eta[..., 2],
+        nu[..., 0],
+        nu[..., 1],
+        nu[..., 2],
+        velocity_command[..., 0],
+        velocity_command[..., 1],
+        state.surge_integral,
+        state.yaw_integral,
+        state.course_command,
+        dt,
+    )
     new_state = ControllerState(surge_integral=surge_int, yaw_integral=yaw_int, course_command=course_cmd)
     return np.stack([tau1, tau3], axis=-1), new_state

@@ -42,11 +42,76 @@ class VesselModel:
         m_inv = np.linalg.inv(m)
         return cls(m_inv=m_inv, a_matrix=m_inv @ n, b_tau=m_inv[:, [0, 2]])
 
+    @property
+    def coefficients(self) -> tuple[float, ...]:
+        """The non-zero entries of M^-1 and M^-1 N, in the order :func:`vessel_derivative` takes.
+
+        Surge is decoupled from sway and yaw (validated by the config), so M^-1 and
+        M^-1 N share the block structure of M.
+        """
+        mi, a = self.m_inv, self.a_matrix
+        return tuple(
+            float(x) for x in (mi[0, 0], mi[1, 1], mi[1, 2], mi[2, 1], mi[2, 2], a[0, 0], a[1, 1], a[1, 2], a[2, 1], a[2, 2])
+        )
+
+
+def vessel_derivative(coef, psi, u, v, r, tau1, tau3, w_n, w_e):
+    """Right-hand side of eqs. (7)-(8) for one vessel, elementwise.
+
+    Every argument after ``coef`` (:attr:`VesselModel.coefficients`) is a float or an
+    array (all broadcast): heading psi (rad), body velocities u, v (m/s) and r (rad/s),
+    surge force tau1 (N), yaw moment tau3 (N m), environmental force w_n, w_e (N, NED).
+    The same source runs broadcast over numpy arrays and compiled per vessel by
+    :mod:`usv_formation_env.kernels`.
+
+    Returns:
+        (n_dot, e_dot, psi_dot, u_dot, v_dot, r_dot).
+    """
+    mi00, mi11, mi12, mi21, mi22, a00, a11, a12, a21, a22 = coef
+    c = np.cos(psi)
+    s = np.sin(psi)
+    # R(psi)^T w: the NED force seen in the body frame (no yaw moment).
+    f_u = c * w_n + s * w_e
+    f_v = c * w_e - s * w_n
+    return (
+        c * u - s * v,
+        s * u + c * v,
+        r,
+        mi00 * (tau1 + f_u) - a00 * u,
+        mi11 * f_v + mi12 * tau3 - a11 * v - a12 * r,
+        mi21 * f_v + mi22 * tau3 - a21 * v - a22 * r,
+    )
+
+
+def vessel_rk4(coef, north, east, psi, u, v, r, tau1, tau3, w_n, w_e, dt):
+    """One classical RK4 step of length dt (s) for one vessel, elementwise, tau held constant.
+
+    A fixed step is deliberate: task switching in the guidance makes the closed-loop
+    right-hand side discontinuous, which adaptive solvers handle poorly.
+
+    Returns:
+        (north, east, psi, u, v, r) after the step.
+    """
+    h = 0.5 * dt
+    k1 = vessel_derivative(coef, psi, u, v, r, tau1, tau3, w_n, w_e)
+    k2 = vessel_derivative(coef, psi + h * k1[2], u + h * k1[3], v + h * k1[4], r + h * k1[5], tau1, tau3, w_n, w_e)
+    k3 = vessel_derivative(coef, psi + h * k2[2], u + h * k2[3], v + h * k2[4], r + h * k2[5], tau1, tau3, w_n, w_e)
+    k4 = vessel_derivative(coef, psi + dt * k3[2], u + dt * k3[3], v + dt * k3[4], r + dt * k3[5], tau1, tau3, w_n, w_e)
+    sixth = dt / 6.0
+    return (
+        north + sixth * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+        east + sixth * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+        psi + sixth * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+        u + sixth * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+        v + sixth * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+        r + sixth * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+    )
+
 
 def state_derivative(
     model: VesselModel, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, current: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Right-hand side of eqs. (7)-(8).
+    """Right-hand side of eqs. (7)-(8) for batch-first arrays.
 
     Args:
         model: precomputed vessel matrices.
@@ -58,32 +123,38 @@ def state_derivative(
     Returns:
         (eta_dot, nu_dot), each of shape (B, n, 3).
     """
-    c = np.cos(eta[..., 2])
-    s = np.sin(eta[..., 2])
-    u, v = nu[..., 0], nu[..., 1]
-    eta_dot = np.stack([c * u - s * v, s * u + c * v, nu[..., 2]], axis=-1)
-    w_n = current[:, None, 0]
-    w_e = current[:, None, 1]
-    # R(psi)^T w: the NED force seen in the body frame (no yaw moment).
-    f_body = np.stack([c * w_n + s * w_e, -s * w_n + c * w_e], axis=-1)
-    nu_dot = -nu @ model.a_matrix.T + tau @ model.b_tau.T + f_body @ model.m_inv[:, :2].T
-    return eta_dot, nu_dot
+    out = vessel_derivative(
+        model.coefficients,
+        eta[..., 2],
+        nu[..., 0],
+        nu[..., 1],
+        nu[..., 2],
+        tau[..., 0],
+        tau[..., 1],
+        current[:, None, 0],
+        current[:, None, 1],
+    )
+    shape = np.broadcast_shapes(*(np.shape(x) for x in out))
+    out = [np.broadcast_to(x, shape) for x in out]
+    return np.stack(out[:3], axis=-1), np.stack(out[3:], axis=-1)
 
 
 def rk4_step(
     model: VesselModel, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, current: np.ndarray, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One classical fixed-step RK4 step of length dt (s), tau held constant.
-
-    A fixed step is deliberate: task switching in the guidance makes the closed-loop
-    right-hand side discontinuous, which adaptive solvers handle poorly.
-    """
-    k1e, k1n = state_derivative(model, eta, nu, tau, current)
-    h = 0.5 * dt
-    k2e, k2n = state_derivative(model, eta + h * k1e, nu + h * k1n, tau, current)
-    k3e, k3n = state_derivative(model, eta + h * k2e, nu + h * k2n, tau, current)
-    k4e, k4n = state_derivative(model, eta + dt * k3e, nu + dt * k3n, tau, current)
-    sixth = dt / 6.0
-    eta_next = eta + sixth * (k1e + 2.0 * k2e + 2.0 * k3e + k4e)
-    nu_next = nu + sixth * (k1n + 2.0 * k2n + 2.0 * k3n + k4n)
-    return eta_next, nu_next
+    """One RK4 step of length dt (s) for batch-first arrays (see :func:`vessel_rk4`)."""
+    out = vessel_rk4(
+        model.coefficients,
+        eta[..., 0],
+        eta[..., 1],
+        eta[..., 2],
+        nu[..., 0],
+        nu[..., 1],
+        nu[..., 2],
+        tau[..., 0],
+        tau[..., 1],
+        current[:, None, 0],
+        current[:, None, 1],
+        dt,
+    )
+    return np.stack(out[:3], axis=-1), np.stack(out[3:], axis=-1)

@@ -19,9 +19,19 @@ __all__ = [
 _TWO_PI = 2.0 * np.pi
 
 
-def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
+def wrap_angle(angle):
     """Wrap angles (rad) to [-pi, pi). The one angle-difference function of the project."""
-    return np.mod(np.asarray(angle) + np.pi, _TWO_PI) - np.pi
+    return angle - _TWO_PI * np.floor((angle + np.pi) / _TWO_PI)
+
+
+def select(condition, if_true, if_false):
+    """Elementwise ``if_true if condition else if_false``: ``np.where`` for arrays.
+
+    Functions written with it (and with arithmetic and numpy ufuncs only) run both
+    broadcast over numpy arrays and, compiled by :mod:`usv_formation_env.kernels`, on
+    scalars, where it becomes a plain branch.
+    """
+    return np.where(condition, if_true, if_false)
 
 
 def rotation_2d(angle: np.ndarray | float) -> np.ndarray:

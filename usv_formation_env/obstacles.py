@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import Obstacle, PolygonObstacle
-from .geometry import closest_point_on_segments, unit_or_default
+from .geometry import select, unit_or_default
 
 __all__ = ["ObstacleField", "closest_obstacle_points", "obstacle_field", "stack_fields"]
 
@@ -91,6 +91,25 @@ def stack_fields(fields: Sequence[ObstacleField]) -> ObstacleField:
     )
 
 
+def segment_offset(p_n, p_e, a_n, a_e, b_n, b_e):
+    """Offset of point p from the closest point of segment [a, b], elementwise.
+
+    Returns (d_n, d_e, cross): p minus its closest point on the segment (the projection
+    clamped to the segment; a degenerate segment is the point a), and the cross product
+    (b - a) x (p - a), positive when p lies to the left of a -> b in north-east axes. The
+    same source runs broadcast over numpy arrays and compiled per vessel by
+    :mod:`usv_formation_env.kernels`.
+    """
+    e_n = b_n - a_n
+    e_e = b_e - a_e
+    r_n = p_n - a_n
+    r_e = p_e - a_e
+    length_sq = e_n * e_n + e_e * e_e
+    t = (r_n * e_n + r_e * e_e) / select(length_sq > 0.0, length_sq, 1.0)
+    t = np.minimum(np.maximum(t, 0.0), 1.0)
+    return r_n - t * e_n, r_e - t * e_e, e_n * r_e - e_e * r_n
+
+
 def closest_obstacle_points(field: ObstacleField, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Closest point of each obstacle to each vessel (paper Sec. III-C, convex obstacles).
 
@@ -105,19 +124,15 @@ def closest_obstacle_points(field: ObstacleField, positions: np.ndarray) -> tupl
         r_hat: unit vectors pointing from the obstacle away from it through the
             vessel (outwards when the vessel is inside a polygon), shape (B, n, O, 2).
     """
-    a = field.segments[:, None, :, :, 0, :]  # (B, 1, O, K, 2)
-    b = field.segments[:, None, :, :, 1, :]
+    seg = field.segments[:, None]  # (B, 1, O, K, 2, 2)
     p = positions[:, :, None, None, :]  # (B, n, 1, 1, 2)
-    cand = closest_point_on_segments(p, a, b)  # (B, n, O, K, 2)
-    diff = p - cand
-    d2 = np.einsum("...i,...i->...", diff, diff)
-    best = np.argmin(d2, axis=-1) if d2.shape[-1] else np.zeros(d2.shape[:-1], dtype=int)
-    points = np.take_along_axis(cand, best[..., None, None], axis=-2)[..., 0, :]
-    r_hat, distance = unit_or_default(positions[:, :, None, :] - points)
+    d_n, d_e, cross = segment_offset(p[..., 0], p[..., 1], seg[..., 0, 0], seg[..., 0, 1], seg[..., 1, 0], seg[..., 1, 1])
+    d2 = d_n * d_n + d_e * d_e  # (B, n, O, K)
+    best = np.argmin(d2, axis=-1)[..., None] if d2.shape[-1] else np.zeros((*d2.shape[:-1], 1), dtype=int)
+    offset = np.stack([np.take_along_axis(d_n, best, axis=-1)[..., 0], np.take_along_axis(d_e, best, axis=-1)[..., 0]], axis=-1)
+    points = positions[:, :, None, :] - offset
+    r_hat, distance = unit_or_default(offset)
     # Inside a convex polygon: every edge sees the point on its inner side.
-    edge = b - a
-    rel = p - a
-    cross = edge[..., 0] * rel[..., 1] - edge[..., 1] * rel[..., 0]  # (B, n, O, K)
     orient = field.orientation[:, None, :]
     inside = (orient != 0.0) & np.all(cross * orient[..., None] > 0.0, axis=-1)
     distance = np.where(inside, -distance, distance)

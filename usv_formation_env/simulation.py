@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .config import FleetConfig
-from .control import ControllerState, initial_controller_state, maneuvering_control
+from .control import ControllerState, controller_gains, initial_controller_state, maneuvering_control
 from .dynamics import VesselModel, rk4_step
 from .geometry import unit_or_default
 from .guidance.nsb import GuidanceOutput, nsb_velocity
@@ -23,7 +23,22 @@ from .guidance.tasks import assign_slots, quintic_path
 from .obstacles import closest_obstacle_points
 from .world import World
 
-__all__ = ["FleetSimulation", "FleetState", "StepRecord", "episode_seeds"]
+__all__ = ["FleetSimulation", "FleetState", "StepRecord", "episode_seeds", "resolve_backend"]
+
+
+def resolve_backend(backend: str) -> str:
+    """The backend that ``SimulationConfig.backend`` selects on this machine: "numpy" or "numba"."""
+    if backend == "numpy":
+        return "numpy"
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        if backend == "numba":
+            raise ImportError(
+                'SimulationConfig.backend="numba" needs numba: pip install numba (or use backend="numpy")'
+            ) from None
+        return "numpy"
+    return "numba"
 
 
 @dataclass(frozen=True)
@@ -99,6 +114,9 @@ class FleetSimulation:
         self.model = VesselModel.from_config(config.vessel)
         self.batch_size = self.world.batch_size
         self.n_vessels = config.n_vessels
+        self.backend = resolve_backend(config.simulation.backend)
+        self._coefficients = self.model.coefficients
+        self._gains = controller_gains(config.controller)
 
     # ----------------------------------------------------------------- reset
     def sample_initial_poses(self, seeds: Sequence[int | None]) -> np.ndarray:
@@ -205,6 +223,42 @@ class FleetSimulation:
         expected = (self.batch_size, self.n_vessels, 2)
         if command.shape != expected:
             raise ValueError(f"command has shape {command.shape}, expected {expected}")
+        advance = self._advance_numba if self.backend == "numba" else self._advance_numpy
+        new_state, tau_sq, min_ves, min_obs = advance(state, command, thrust)
+        n_ctrl = self.config.simulation.control_steps_per_guidance
+        period = self.config.guidance.reassign_period
+        if period > 0.0:
+            due = new_state.time - new_state.assignment_time >= period - 1e-9
+            if np.any(due):
+                new_state = self.assign_slots(
+                    replace(new_state, assignment_time=np.where(due, new_state.time, new_state.assignment_time)), due
+                )
+        record = StepRecord(tau_mean_square=tau_sq / n_ctrl, min_vessel_distance=min_ves, min_obstacle_distance=min_obs)
+        return new_state, record
+
+    def _advance_numba(self, state: FleetState, command: np.ndarray, thrust: bool):
+        from .kernels import advance_kernel
+
+        sim = self.config.simulation
+        eta, nu = np.array(state.eta, order="C"), np.array(state.nu, order="C")
+        ctrl = state.controller
+        surge, yaw, course = (
+            np.array(x, dtype=float, order="C") for x in (ctrl.surge_integral, ctrl.yaw_integral, ctrl.course_command)
+        )
+        obstacles = self.world.obstacles
+        tau_sq, min_ves, min_obs = advance_kernel(
+            eta, nu, surge, yaw, course, np.ascontiguousarray(command), thrust, self._coefficients, self._gains,
+            np.ascontiguousarray(self.world.current), np.ascontiguousarray(obstacles.segments),
+            np.ascontiguousarray(obstacles.orientation), np.ascontiguousarray(obstacles.valid),
+            sim.control_steps_per_guidance, sim.physics_steps_per_control, sim.dt, sim.control_dt,
+        )  # fmt: skip
+        if not thrust:
+            ctrl = ControllerState(surge_integral=surge, yaw_integral=yaw, course_command=course)
+        new_state = replace(state, time=state.time + sim.guidance_dt, eta=eta, nu=nu, controller=ctrl)
+        return new_state, tau_sq, min_ves, min_obs
+
+    def _advance_numpy(self, state: FleetState, command: np.ndarray, thrust: bool):
+        expected = command.shape
         sim = self.config.simulation
         eta, nu, ctrl = state.eta, state.nu, state.controller
         current = self.world.current
@@ -228,12 +282,4 @@ class FleetSimulation:
         diag = np.eye(self.n_vessels, dtype=bool)
         min_ves[:, diag] = np.inf
         new_state = replace(state, time=state.time + sim.guidance_dt, eta=eta, nu=nu, controller=ctrl)
-        period = self.config.guidance.reassign_period
-        if period > 0.0:
-            due = new_state.time - new_state.assignment_time >= period - 1e-9
-            if np.any(due):
-                new_state = self.assign_slots(
-                    replace(new_state, assignment_time=np.where(due, new_state.time, new_state.assignment_time)), due
-                )
-        record = StepRecord(tau_mean_square=tau_sq / n_ctrl, min_vessel_distance=min_ves, min_obstacle_distance=min_obs)
-        return new_state, record
+        return new_state, tau_sq, min_ves, min_obs
