@@ -59,9 +59,9 @@ def machine_info() -> dict[str, Any]:
     }
 
 
-def benchmark(scenario: str, batch_size: int, steps: int, repeats: int, warmup: int) -> dict[str, Any]:
+def benchmark(scenario: str, batch_size: int, steps: int, repeats: int, warmup: int, backend: str) -> dict[str, Any]:
     """Time ``repeats`` runs of ``steps`` guidance steps of a batch of ``batch_size`` episodes."""
-    config = make_config(scenario)
+    config = make_config(scenario, config={"simulation": {"backend": backend}})
     sim = FleetSimulation(config, batch_size=batch_size)
     state = sim.reset(list(range(batch_size)))
     for _ in range(warmup):
@@ -75,6 +75,7 @@ def benchmark(scenario: str, batch_size: int, steps: int, repeats: int, warmup: 
     vessel_seconds = batch_size * config.n_vessels * steps * config.simulation.guidance_dt
     rates = [vessel_seconds / s for s in seconds]
     return {
+        "backend": sim.backend,
         "batch_size": batch_size,
         "n_vessels": config.n_vessels,
         "guidance_steps": steps,
@@ -95,6 +96,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--repeats", type=int, default=5, help="timed repeats per batch size (default: 5)")
     parser.add_argument("--warmup", type=int, default=3, help="untimed guidance steps first (default: 3)")
     parser.add_argument("--scenario", default="paper2006")
+    parser.add_argument(
+        "--backends", nargs="+", default=["numpy", "numba"], choices=["numpy", "numba"], help="default: numpy numba"
+    )
     parser.add_argument("--json", type=Path, default=None, metavar="PATH", help="also write the results as JSON")
     parser.add_argument("--quick", action="store_true", help="2 steps x 1 repeat per batch size (a smoke run for CI)")
     args = parser.parse_args(argv)
@@ -114,21 +118,21 @@ def main(argv: list[str] | None = None) -> int:
     machine = machine_info()
     print(f"{machine['date']}  {machine['cpu']}  ({machine['cores']} cores)")
     print(f"{machine['platform']}  python {machine['python']}  numpy {machine['numpy']}")
-    print(f"scenario {args.scenario}: NSB guidance + maneuvering control + RK4, per guidance step\n")
-    header = f"{'B':>6} {'steps':>6} {'ms/step':>9} {'vessel-s / wall-s (median)':>27} {'min':>10} {'max':>10}"
+    print(f"scenario {args.scenario}: NSB guidance + maneuvering control + RK4, per guidance step; backends {args.backends}\n")
+    header = f"{'backend':>8} {'B':>6} {'steps':>6} {'ms/step':>9} {'vessel-s / wall-s (median)':>27} {'min':>10} {'max':>10}"
     print(header)
     print("-" * len(header))
     results = []
-    for batch_size in args.batch_sizes:
+    for backend, batch_size in ((k, b) for k in args.backends for b in args.batch_sizes):
         if args.quick:
             steps, repeats, warmup = 2, 1, 1
         else:
             steps = args.steps if args.steps is not None else (200 if batch_size == 1 else 20)
             repeats, warmup = args.repeats, args.warmup
-        r = benchmark(args.scenario, batch_size, steps, repeats, warmup)
+        r = benchmark(args.scenario, batch_size, steps, repeats, warmup, backend)
         results.append(r)
         print(
-            f"{batch_size:>6} {steps:>6} {r['ms_per_guidance_step_median']:>9.2f} {r['vessel_s_per_wall_s_median']:>27,.0f}"
+            f"{backend:>8} {batch_size:>6} {steps:>6} {r['ms_per_guidance_step_median']:>9.2f} {r['vessel_s_per_wall_s_median']:>27,.0f}"
             f" {r['vessel_s_per_wall_s_min']:>10,.0f} {r['vessel_s_per_wall_s_max']:>10,.0f}",
             flush=True,
         )

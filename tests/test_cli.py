@@ -107,5 +107,10 @@ def test_benchmark_script_quick_mode(tmp_path):
     assert result.returncode == 0, result.stdout + result.stderr
     data = json.loads(out.read_text())
     assert {"cpu", "cores", "numpy", "platform", "date"} <= set(data["machine"])
-    assert [r["batch_size"] for r in data["results"]] == [1, 64]
+    assert [(r["backend"], r["batch_size"]) for r in data["results"]] == [
+        ("numpy", 1),
+        ("numpy", 64),
+        ("numba", 1),
+        ("numba", 64),
+    ]
     assert all(r["vessel_s_per_wall_s_median"] > 0 for r in data["results"])

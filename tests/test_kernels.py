@@ -77,3 +77,39 @@ def test_backend_is_validated_and_resolved():
         config_from_dict({"simulation": {"backend": "cuda"}})
     assert resolve_backend("numpy") == "numpy"
     assert resolve_backend("auto") == "numba"
+
+
+@pytest.mark.parametrize(
+    "guidance",
+    [
+        {},
+        {"projection": "augmented"},
+        {"priority_rule": "literal"},
+        {"activation": "set_based", "max_obstacle_tasks": 2},
+        {"projection": "augmented", "priority_rule": "literal", "max_obstacle_tasks": 6},
+    ],
+)
+def test_nsb_guidance_agrees(guidance):
+    rng = np.random.default_rng(7)
+    base = make_config("paper2006", obstacles=OBSTACLES, safe_distance=25.0)
+    sims = [
+        FleetSimulation(config_from_dict({"guidance": guidance, "simulation": {"backend": b}}, base=base), batch_size=4)
+        for b in ("numpy", "numba")
+    ]
+    for trial in range(5):
+        state = _random_state(sims[0], rng)
+        if trial % 2:
+            eta = state.eta.copy()
+            eta[:, 1, :2] = eta[:, 0, :2] + rng.normal(scale=2.0, size=(4, 2))  # two vessels close together
+            state = dataclasses.replace(state, eta=eta, time=np.full(4, 10.0 * trial))
+        a, b = (sim.guidance(state) for sim in sims)
+        np.testing.assert_allclose(b.velocity, a.velocity, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(b.barycenter_velocity, a.barycenter_velocity, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(b.formation_velocity, a.formation_velocity, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(b.obstacle_error, a.obstacle_error, rtol=1e-12, atol=1e-12)
+        ta, tb = a.obstacle_tasks, b.obstacle_tasks
+        assert ta.active.any()
+        for name in ("active", "is_vessel", "source", "dropped"):
+            assert np.array_equal(getattr(ta, name), getattr(tb, name)), name
+        for name in ("distance", "r_hat", "point"):
+            np.testing.assert_allclose(getattr(tb, name), getattr(ta, name), rtol=1e-12, atol=1e-12, err_msg=name)

@@ -61,7 +61,9 @@ def station_keeping_eigenvalues(
         for j in range(7):
             dx = np.zeros(7)
             dx[j] = step
-            jac[:, j] = (_closed_loop(x + dx, controller, model, w, gain) - _closed_loop(x - dx, controller, model, w, gain)) / (2 * step)
+            jac[:, j] = (_closed_loop(x + dx, controller, model, w, gain) - _closed_loop(x - dx, controller, model, w, gain)) / (
+                2 * step
+            )
         delta = np.linalg.lstsq(jac, -f0, rcond=None)[0]
         x = x + delta
         if np.max(np.abs(delta)) < 1e-12:

@@ -11,6 +11,7 @@ import numpy as np
 __all__ = [
     "closest_point_on_segments",
     "pinv_sym2",
+    "pinv_sym2_entries",
     "rotation_2d",
     "unit_or_default",
     "wrap_angle",
@@ -65,29 +66,32 @@ def unit_or_default(vec: np.ndarray, eps: float = 1e-9) -> tuple[np.ndarray, np.
     return unit, norm
 
 
-def pinv_sym2(mat: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
-    """Moore-Penrose pseudo-inverse of symmetric positive semi-definite 2x2 matrices.
+def pinv_sym2_entries(a, b, d, rtol=1e-9):
+    """Moore-Penrose pseudo-inverse of symmetric PSD 2x2 matrices [[a, b], [b, d]], elementwise.
 
-    Closed-form eigen-decomposition; eigenvalues below ``rtol`` times the largest (or
-    an absolute 1e-12) count as zero. Shape (..., 2, 2).
+    Closed-form eigen-decomposition; eigenvalues below ``rtol`` times the largest (or an
+    absolute 1e-12) count as zero. Returns the entries (i00, i01, i11).
     """
-    a, b, d = mat[..., 0, 0], mat[..., 0, 1], mat[..., 1, 1]
     half_trace = 0.5 * (a + d)
-    radius = np.sqrt((0.5 * (a - d)) ** 2 + b**2)
+    radius = np.sqrt((0.5 * (a - d)) ** 2 + b * b)
     lam1 = half_trace + radius
     lam2 = half_trace - radius
     # Eigenvector of lam1: (b, lam1 - a) or (lam1 - d, b), the better conditioned one.
-    v1 = np.stack([b, lam1 - a], axis=-1)
-    v1_alt = np.stack([lam1 - d, b], axis=-1)
     use_alt = np.abs(lam1 - a) < np.abs(lam1 - d)
-    v1 = np.where(use_alt[..., None], v1_alt, v1)
-    n1 = np.sqrt(np.einsum("...i,...i->...", v1, v1))
-    isotropic = n1 < 1e-15
-    v1 = np.where(isotropic[..., None], np.array([1.0, 0.0]), v1 / np.where(isotropic, 1.0, n1)[..., None])
-    v2 = np.stack([-v1[..., 1], v1[..., 0]], axis=-1)
+    v_n = select(use_alt, lam1 - d, b)
+    v_e = select(use_alt, b, lam1 - a)
+    norm = np.sqrt(v_n * v_n + v_e * v_e)
+    isotropic = norm < 1e-15
+    v_n = select(isotropic, 1.0, v_n / select(isotropic, 1.0, norm))
+    v_e = select(isotropic, 0.0, v_e / select(isotropic, 1.0, norm))
     tol = np.maximum(rtol * np.abs(lam1), 1e-12)
-    inv1 = np.where(lam1 > tol, 1.0 / np.where(lam1 > tol, lam1, 1.0), 0.0)
-    inv2 = np.where(lam2 > tol, 1.0 / np.where(lam2 > tol, lam2, 1.0), 0.0)
-    return (
-        inv1[..., None, None] * v1[..., :, None] * v1[..., None, :] + inv2[..., None, None] * v2[..., :, None] * v2[..., None, :]
-    )
+    inv1 = select(lam1 > tol, 1.0 / select(lam1 > tol, lam1, 1.0), 0.0)
+    inv2 = select(lam2 > tol, 1.0 / select(lam2 > tol, lam2, 1.0), 0.0)
+    # Second eigenvector (-v_e, v_n).
+    return inv1 * v_n * v_n + inv2 * v_e * v_e, (inv1 - inv2) * v_n * v_e, inv1 * v_e * v_e + inv2 * v_n * v_n
+
+
+def pinv_sym2(mat: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
+    """Pseudo-inverse of symmetric PSD 2x2 matrices, shape (..., 2, 2); see :func:`pinv_sym2_entries`."""
+    i00, i01, i11 = pinv_sym2_entries(mat[..., 0, 0], mat[..., 0, 1], mat[..., 1, 1], rtol)
+    return np.stack([np.stack([i00, i01], axis=-1), np.stack([i01, i11], axis=-1)], axis=-2)

@@ -13,19 +13,30 @@ Per step (shape (B,) unless stated):
 - ``obstacle_active``: number of active avoidance tasks per vessel (B, n).
 - ``control_effort``: mean over vessels of (tau1 / tau1_ref)^2 + (tau3 / tau3_ref)^2
   averaged over the step, with tau1_ref = |w| of the paper (31.6 N) and tau3_ref = 10 N m.
+- ``clearance``: per vessel (B, n), the smallest distance to another vessel or an
+  obstacle during the step, in the distances of the obstacle task.
+
+Per episode, :class:`EpisodeTally` keeps running totals (collision onsets, steps with a
+clearance below the safe distance, the smallest clearance, the summed control effort),
+advanced by the pure :func:`update_tally`.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = [
     "SURGE_FORCE_REF_N",
     "YAW_MOMENT_REF_NM",
+    "EpisodeTally",
     "barycenter_error",
     "contact_pairs",
     "control_effort",
     "formation_error",
+    "update_tally",
+    "vessel_clearance",
 ]
 
 SURGE_FORCE_REF_N = 31.6
@@ -60,3 +71,87 @@ def control_effort(tau_mean_square: np.ndarray) -> np.ndarray:
     """Normalised control effort per episode, (B,). tau_mean_square: (B, n, 2)."""
     scaled = tau_mean_square[..., 0] / SURGE_FORCE_REF_N**2 + tau_mean_square[..., 1] / YAW_MOMENT_REF_NM**2
     return scaled.mean(axis=-1)
+
+
+def vessel_clearance(min_vessel_distance: np.ndarray, min_obstacle_distance: np.ndarray) -> np.ndarray:
+    """Smallest distance of each vessel to another vessel or an obstacle, m, (B, n).
+
+    The distances of the NSB obstacle task (centre to centre, centre to the closest
+    obstacle point; negative inside a polygon), so that a clearance below the safe
+    distance means exactly that an avoidance task is (or would be) active. Inputs are a
+    :class:`~usv_formation_env.simulation.StepRecord`'s (B, n, n) and (B, n, O) minima.
+    """
+    return np.minimum(min_vessel_distance.min(axis=-1), min_obstacle_distance.min(axis=-1, initial=np.inf))
+
+
+@dataclass(frozen=True)
+class EpisodeTally:
+    """Running totals of a batch of episodes, updated once per guidance step by :func:`update_tally`.
+
+    Attributes:
+        steps: guidance steps so far, (B,).
+        collisions: contact onsets so far (a pair counts again only after it separated), (B,).
+        clearance_violations: steps in which some vessel came closer than the safe
+            distance to an obstacle or another vessel, (B,).
+        min_clearance_m: smallest clearance so far, m, (B,) (+inf before the first step).
+        control_effort_sum: sum of the per-step :func:`control_effort`, (B,).
+        vessel_contact: vessel pairs in contact during the last step, (B, n, n).
+        obstacle_contact: vessel-obstacle contacts during the last step, (B, n, O).
+    """
+
+    steps: np.ndarray
+    collisions: np.ndarray
+    clearance_violations: np.ndarray
+    min_clearance_m: np.ndarray
+    control_effort_sum: np.ndarray
+    vessel_contact: np.ndarray
+    obstacle_contact: np.ndarray
+
+    @classmethod
+    def empty(cls, batch_size: int, n_vessels: int, n_obstacles: int) -> EpisodeTally:
+        zeros = np.zeros(batch_size, dtype=np.int64)
+        return cls(
+            steps=zeros,
+            collisions=zeros.copy(),
+            clearance_violations=zeros.copy(),
+            min_clearance_m=np.full(batch_size, np.inf),
+            control_effort_sum=np.zeros(batch_size),
+            vessel_contact=np.zeros((batch_size, n_vessels, n_vessels), dtype=bool),
+            obstacle_contact=np.zeros((batch_size, n_vessels, n_obstacles), dtype=bool),
+        )
+
+    @property
+    def mean_control_effort(self) -> np.ndarray:
+        """Mean per-step control effort so far, (B,) (0 before the first step)."""
+        return self.control_effort_sum / np.maximum(self.steps, 1)
+
+
+def update_tally(
+    tally: EpisodeTally,
+    vessel_contact: np.ndarray,
+    obstacle_contact: np.ndarray,
+    clearance: np.ndarray,
+    safe_distance: float,
+    effort: np.ndarray,
+) -> EpisodeTally:
+    """The tally after one more step (pure: returns a new tally).
+
+    Args:
+        tally: totals before the step.
+        vessel_contact, obstacle_contact: contacts during the step, from :func:`contact_pairs`.
+        clearance: per-vessel clearance during the step, m, (B, n), from :func:`vessel_clearance`.
+        safe_distance: the guidance's safe distance d, m.
+        effort: :func:`control_effort` of the step, (B,).
+    """
+    vessel_onsets = (vessel_contact & ~tally.vessel_contact).sum(axis=(1, 2))
+    obstacle_onsets = (obstacle_contact & ~tally.obstacle_contact).sum(axis=(1, 2))
+    fleet_clearance = clearance.min(axis=-1)
+    return EpisodeTally(
+        steps=tally.steps + 1,
+        collisions=tally.collisions + vessel_onsets + obstacle_onsets,
+        clearance_violations=tally.clearance_violations + (fleet_clearance < safe_distance),
+        min_clearance_m=np.minimum(tally.min_clearance_m, fleet_clearance),
+        control_effort_sum=tally.control_effort_sum + effort,
+        vessel_contact=vessel_contact,
+        obstacle_contact=obstacle_contact,
+    )

@@ -20,13 +20,19 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .config import ConfigError, FleetConfig, SegmentObstacle, config_from_dict, obstacle_from_dict, paper_controller
 
-__all__ = ["OVERRIDE_KEYS", "SCENARIOS", "make_config", "register_scenario"]
+if TYPE_CHECKING:
+    import numpy as np
+
+    from .world import World
+
+__all__ = ["OVERRIDE_KEYS", "SCENARIOS", "make_config", "register_scenario", "register_world_sampler", "world_sampler_for"]
 
 _REGISTRY: dict[str, Callable[[], FleetConfig]] = {}
+_WORLD_SAMPLERS: dict[str, Callable[[FleetConfig, np.random.Generator], World]] = {}
 
 
 def register_scenario(name: str) -> Callable[[Callable[[], FleetConfig]], Callable[[], FleetConfig]]:
@@ -39,6 +45,30 @@ def register_scenario(name: str) -> Callable[[Callable[[], FleetConfig]], Callab
         return factory
 
     return wrap
+
+
+def register_world_sampler(
+    name: str,
+) -> Callable[[Callable[[FleetConfig, np.random.Generator], World]], Callable[[FleetConfig, np.random.Generator], World]]:
+    """Decorator registering the world sampler of the scenario ``name`` (a procedural scenario).
+
+    A sampler ``f(config, rng) -> World`` draws one episode's world (batch of one) from
+    the generator that the environments derive from the reset seed; environments built
+    by scenario name use it at every reset.
+    """
+
+    def wrap(sampler: Callable[[FleetConfig, np.random.Generator], World]) -> Callable[[FleetConfig, np.random.Generator], World]:
+        if name in _WORLD_SAMPLERS:
+            raise ValueError(f"a world sampler for scenario {name!r} is already registered")
+        _WORLD_SAMPLERS[name] = sampler
+        return sampler
+
+    return wrap
+
+
+def world_sampler_for(name: str) -> Callable[[FleetConfig, np.random.Generator], World] | None:
+    """The registered world sampler of scenario ``name``, or None for a fixed-world scenario."""
+    return _WORLD_SAMPLERS.get(name)
 
 
 class _ScenarioNames(Sequence[str]):

@@ -18,7 +18,7 @@ from .config import FleetConfig
 from .control import ControllerState, controller_gains, initial_controller_state, maneuvering_control
 from .dynamics import VesselModel, rk4_step
 from .geometry import unit_or_default
-from .guidance.nsb import GuidanceOutput, nsb_velocity
+from .guidance.nsb import GuidanceOutput, ObstacleTasks, nsb_velocity
 from .guidance.tasks import assign_slots, quintic_path
 from .obstacles import closest_obstacle_points
 from .world import World
@@ -205,7 +205,31 @@ class FleetSimulation:
     def guidance(self, state: FleetState) -> GuidanceOutput:
         """The NSB velocity command for the current state."""
         sigma_bd, sigma_dot_bd = self.barycenter_reference(state.time)
+        if self.backend == "numba":
+            return self._guidance_numba(state, sigma_bd, sigma_dot_bd)
         return nsb_velocity(self.config.guidance, state.positions, state.offsets, sigma_bd, sigma_dot_bd, self.world.obstacles)
+
+    def _guidance_numba(self, state: FleetState, sigma_bd: np.ndarray, sigma_dot_bd: np.ndarray) -> GuidanceOutput:
+        from .kernels import nsb_kernel
+
+        g = self.config.guidance
+        params = (
+            g.safe_distance, g.lambda_b, g.lambda_f, g.lambda_o, g.vessel_priority_factor,
+            g.priority_rule == "literal", g.activation == "set_based", g.projection == "augmented",
+        )  # fmt: skip
+        obstacles = self.world.obstacles
+        levels = min(g.max_obstacle_tasks, obstacles.num_obstacles + self.n_vessels)
+        out = nsb_kernel(
+            params, levels, np.ascontiguousarray(state.positions), np.ascontiguousarray(state.offsets), sigma_bd, sigma_dot_bd,
+            np.ascontiguousarray(obstacles.segments), np.ascontiguousarray(obstacles.orientation), np.ascontiguousarray(obstacles.valid),
+        )  # fmt: skip
+        velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error = out
+        tasks = ObstacleTasks(
+            active=active, distance=distance, r_hat=r_hat, point=point, is_vessel=is_vessel, source=source, dropped=dropped
+        )
+        return GuidanceOutput(
+            velocity=velocity, barycenter_velocity=v_b, formation_velocity=v_f, obstacle_tasks=tasks, obstacle_error=error
+        )
 
     # ------------------------------------------------------------------ step
     def step(self, state: FleetState, velocity_command: np.ndarray) -> tuple[FleetState, StepRecord]:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import GuidanceConfig
-from ..geometry import pinv_sym2, unit_or_default
+from ..geometry import pinv_sym2_entries, select, unit_or_default
 from ..obstacles import ObstacleField, closest_obstacle_points
 
 __all__ = [
@@ -55,6 +55,9 @@ class ObstacleTasks:
         point: the obstacle point p_o, m, shape (B, n, K, 2).
         is_vessel: the obstacle is another vessel.
         source: index of the obstacle (0..O-1) or O + index of the other vessel.
+
+    Inactive levels hold distance +inf, r_hat 0, the vessel's own position as point,
+    is_vessel False and source -1.
         dropped: active tasks beyond K that were left out, shape (B, n).
     """
 
@@ -98,6 +101,36 @@ def formation_velocity(config: GuidanceConfig, positions: np.ndarray, offsets: n
     """Eq. (12) in closed form: v_f = lambda_f J_f (sigma_f,d - sigma_f), (B, n, 2)."""
     error = offsets - (positions - positions.mean(axis=1, keepdims=True))
     return config.lambda_f * (error - error.mean(axis=1, keepdims=True))
+
+
+def project(p00, p01, p11, x_n, x_e):
+    """The symmetric 2x2 matrix [[p00, p01], [p01, p11]] applied to (x_n, x_e), elementwise."""
+    return p00 * x_n + p01 * x_e, p01 * x_n + p11 * x_e
+
+
+def sequential_level(x_n, x_e, r_n, r_e, gain, active):
+    """One obstacle level of eq. (6), elementwise: x <- v_o + (I - r_hat r_hat^T) x where active.
+
+    ``gain`` is lambda_o (d - sigma_o), so v_o = gain r_hat (eq. 13).
+    """
+    dot = r_n * x_n + r_e * x_e
+    return select(active, gain * r_n + x_n - r_n * dot, x_n), select(active, gain * r_e + x_e - r_e * dot, x_e)
+
+
+def augmented_level(acc_n, acc_e, p00, p01, p11, r_n, r_e, gain, active):
+    """One obstacle level of the strict-priority form, elementwise.
+
+    Adds N v_o to the accumulated velocity, N the null projector of the levels above
+    (entries p00, p01, p11), then removes g = N r_hat from N (Gram-Schmidt); a task
+    parallel to those above (|g| ~ 0) leaves N unchanged.
+    """
+    g_n, g_e = project(p00, p01, p11, r_n, r_e)
+    acc_n = acc_n + select(active, gain * g_n, 0.0)
+    acc_e = acc_e + select(active, gain * g_e, 0.0)
+    g2 = g_n * g_n + g_e * g_e
+    keep = active & (g2 > 1e-12)
+    inv = select(keep, 1.0 / select(keep, g2, 1.0), 0.0)
+    return acc_n, acc_e, p00 - g_n * g_n * inv, p01 - g_n * g_e * inv, p11 - g_e * g_e * inv
 
 
 def select_obstacle_tasks(
@@ -148,13 +181,14 @@ def select_obstacle_tasks(
     order = np.argsort(key, axis=-1, kind="stable")[..., :k]
     take = lambda arr: np.take_along_axis(arr, order, axis=-1)  # noqa: E731
     sel_active = take(active)
+    on = sel_active[..., None]
     return ObstacleTasks(
         active=sel_active,
         distance=np.where(sel_active, take(distance), np.inf),
-        r_hat=np.take_along_axis(r_hat, order[..., None], axis=-2),
-        point=np.take_along_axis(points, order[..., None], axis=-2),
-        is_vessel=take(np.broadcast_to(is_vessel, distance.shape)),
-        source=order,
+        r_hat=np.where(on, np.take_along_axis(r_hat, order[..., None], axis=-2), 0.0),
+        point=np.where(on, np.take_along_axis(points, order[..., None], axis=-2), positions[:, :, None, :]),
+        is_vessel=sel_active & take(np.broadcast_to(is_vessel, distance.shape)),
+        source=np.where(sel_active, order, -1),
         dropped=active.sum(axis=-1) - sel_active.sum(axis=-1),
     )
 
@@ -180,32 +214,31 @@ def nsb_velocity(
     v_f = formation_velocity(config, positions, offsets)
     nominal = v_b[:, None, :] + v_f  # eq. (6) without obstacles: N_b v_f = v_f
     tasks = select_obstacle_tasks(config, positions, field, nominal)
+    # Eq. (13): v_o = lambda_o (d - sigma_o) r_hat = gain r_hat on every active level.
     gain = config.lambda_o * (config.safe_distance - np.where(tasks.active, tasks.distance, 0.0))
-    v_o = np.where(tasks.active[..., None], gain[..., None] * tasks.r_hat, 0.0)  # eq. (13)
     num_levels = tasks.active.shape[-1]
 
+    r_n, r_e = tasks.r_hat[..., 0], tasks.r_hat[..., 1]
     if config.projection == "sequential":
-        velocity = nominal
+        x_n, x_e = nominal[..., 0], nominal[..., 1]
         for level in reversed(range(num_levels)):
-            r = tasks.r_hat[:, :, level]
-            projected = velocity - r * np.einsum("bnc,bnc->bn", r, velocity)[..., None]
-            velocity = np.where(tasks.active[:, :, level, None], v_o[:, :, level] + projected, velocity)
+            x_n, x_e = sequential_level(x_n, x_e, r_n[..., level], r_e[..., level], gain[..., level], tasks.active[..., level])
+        velocity = np.stack([x_n, x_e], axis=-1)
     else:
-        null = np.broadcast_to(np.eye(2), (*positions.shape[:2], 2, 2)).copy()
-        velocity = np.zeros_like(positions)
+        shape = positions.shape[:2]
+        acc_n, acc_e = np.zeros(shape), np.zeros(shape)
+        p00, p01, p11 = np.ones(shape), np.zeros(shape), np.ones(shape)
         for level in range(num_levels):
-            velocity = velocity + np.einsum("bnij,bnj->bni", null, v_o[:, :, level])
-            g = np.einsum("bnij,bnj->bni", null, tasks.r_hat[:, :, level])
-            g2 = np.einsum("bni,bni->bn", g, g)
-            keep = tasks.active[:, :, level] & (g2 > 1e-12)
-            update = g[..., :, None] * g[..., None, :] / np.where(keep, g2, 1.0)[..., None, None]
-            null = null - np.where(keep[..., None, None], update, 0.0)
-        velocity = velocity + np.einsum("bnij,bj->bni", null, v_b)
+            acc_n, acc_e, p00, p01, p11 = augmented_level(
+                acc_n, acc_e, p00, p01, p11, r_n[..., level], r_e[..., level], gain[..., level], tasks.active[..., level]
+            )
         # N_{O,b} v_f = N_i v_f,i - N_i S^+ sum_j N_j v_f,j with S = sum_j N_j.
-        projected_f = np.einsum("bnij,bnj->bni", null, v_f)
-        s_pinv = pinv_sym2(null.sum(axis=1))
-        correction = np.einsum("bij,bj->bi", s_pinv, projected_f.sum(axis=1))
-        velocity = velocity + projected_f - np.einsum("bnij,bj->bni", null, correction)
+        f_n, f_e = project(p00, p01, p11, v_f[..., 0], v_f[..., 1])
+        i00, i01, i11 = pinv_sym2_entries(p00.sum(axis=1), p01.sum(axis=1), p11.sum(axis=1))
+        c_n, c_e = project(i00, i01, i11, f_n.sum(axis=1), f_e.sum(axis=1))
+        cb_n, cb_e = project(p00, p01, p11, c_n[:, None], c_e[:, None])
+        b_n, b_e = project(p00, p01, p11, v_b[:, None, 0], v_b[:, None, 1])
+        velocity = np.stack([acc_n + b_n + f_n - cb_n, acc_e + b_e + f_e - cb_e], axis=-1)
     error = np.where(tasks.active, config.safe_distance - tasks.distance, 0.0).max(axis=-1, initial=0.0)
     return GuidanceOutput(
         velocity=velocity, barycenter_velocity=v_b, formation_velocity=v_f, obstacle_tasks=tasks, obstacle_error=error

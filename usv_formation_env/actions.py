@@ -1,0 +1,65 @@
+"""Actions of the RL adapters: encoding and decoding, batched, numpy only.
+
+Every action is a float32 vector in [-1, 1]^2 per vessel; these functions map it to the
+command of the simulation core and back. There is one decoding function per action
+mode, and the NSB baseline reaches the simulation through exactly the same functions
+as a learned policy:
+
+- velocity: :func:`velocity_to_action` encodes an NED velocity (m/s) as the action
+  ``v / velocity_scale``; :func:`action_to_velocity` decodes it. A velocity whose
+  larger component exceeds ``velocity_scale`` is shrunk along its own direction (the
+  course is kept, the speed saturates) so that it fits the box.
+- residual: :func:`residual_to_velocity` decodes ``action_to_velocity(nsb_action) +
+  residual_scale * residual``, where ``nsb_action = velocity_to_action(v_NSB)`` is the
+  action the NSB baseline sends in the velocity mode. With a zero residual the command
+  is therefore bit for bit the NSB baseline's (adding 0.0 changes no float64 value but
+  the sign of a zero, and :func:`velocity_to_action` returns no negative zeros).
+- thrust: :func:`action_to_thrust` scales [surge, yaw] to [tau1 (N), tau3 (N m)].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["action_to_thrust", "action_to_velocity", "residual_to_velocity", "velocity_to_action"]
+
+
+def velocity_to_action(velocity: np.ndarray, velocity_scale: float) -> np.ndarray:
+    """The velocity action commanding ``velocity`` (NED, m/s, (..., 2)), float32 in [-1, 1].
+
+    Saturation keeps the direction: the vector is divided by its largest component
+    when that exceeds ``velocity_scale`` (m/s).
+    """
+    scaled = np.asarray(velocity, dtype=float) / velocity_scale
+    peak = np.max(np.abs(scaled), axis=-1, keepdims=True)
+    scaled = np.where(peak > 1.0, scaled / np.where(peak > 1.0, peak, 1.0), scaled)
+    action = np.clip(scaled.astype(np.float32), np.float32(-1.0), np.float32(1.0))
+    return action + np.float32(0.0)  # -0.0 -> +0.0: see the module docstring
+
+
+def action_to_velocity(action: np.ndarray, velocity_scale: float) -> np.ndarray:
+    """NED velocity command, m/s, float64 (..., 2), of a velocity action (float32, (..., 2))."""
+    return np.asarray(action, dtype=np.float32).astype(np.float64) * velocity_scale
+
+
+def residual_to_velocity(
+    nsb_action: np.ndarray, residual: np.ndarray, velocity_scale: float, residual_scale: float
+) -> np.ndarray:
+    """NED velocity command, m/s, (..., 2): the NSB action's velocity plus the scaled residual.
+
+    Args:
+        nsb_action: :func:`velocity_to_action` of the NSB command, float32 (..., 2).
+        residual: the agent's residual action, float32 in [-1, 1], (..., 2).
+        velocity_scale: m/s per unit of velocity action.
+        residual_scale: m/s per unit of residual action.
+    """
+    return (
+        action_to_velocity(nsb_action, velocity_scale)
+        + np.asarray(residual, dtype=np.float32).astype(np.float64) * residual_scale
+    )
+
+
+def action_to_thrust(action: np.ndarray, surge_limit: float, yaw_limit: float) -> np.ndarray:
+    """[tau1 (N), tau3 (N m)], float64 (..., 2), of a thrust action in [-1, 1]^2."""
+    a = np.asarray(action, dtype=np.float32).astype(np.float64)
+    return a * np.array([surge_limit, yaw_limit])

@@ -1,0 +1,127 @@
+"""The shared team reward and the safety cost of one guidance step. Pure, batched, numpy only.
+
+:func:`team_reward` scores a step from the fleet state after it and the
+:class:`~usv_formation_env.simulation.StepRecord` of what happened during it. It never
+sees the command that produced the step, so the NSB baseline, a learned velocity or
+residual policy and a thrust policy are all scored by the same function. The weights
+are :class:`~usv_formation_env.config.RewardConfig`:
+
+    reward = -(w_formation * formation_error_m
+               + w_barycenter * barycenter_error_m
+               + w_clearance * clearance_violation
+               + w_collision * contacts
+               + w_effort * control_effort)
+
+=======================  =====================================================  ==========
+term                     quantity (per episode of the batch)                    unit
+=======================  =====================================================  ==========
+``formation_error``      RMS slot distance after the step                       m
+``barycenter_error``     |sigma_b,d - p_b| after the step                       m
+``clearance_violation``  mean over vessels of max(0, d - c_i) / d, c_i the      1
+                         vessel's smallest distance to an obstacle or another
+                         vessel during the step, d the safe distance
+``collision``            contacts during the step (vessel pairs whose hull     count
+                         discs overlap, vessels touching an obstacle)
+``control_effort``       :func:`~usv_formation_env.metrics.control_effort`      1
+=======================  =====================================================  ==========
+
+:attr:`RewardOutput.terms` holds each term's signed contribution ``-w_k * term_k``; the
+reward is their sum. The safety cost (as in Safety-Gymnasium: a non-negative
+per-step signal to be kept under a budget, separate from the reward) is the number of
+contacts during the step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import FleetConfig
+from .metrics import barycenter_error, contact_pairs, control_effort, formation_error, vessel_clearance
+from .simulation import FleetState, StepRecord
+
+__all__ = ["REWARD_TERMS", "RewardOutput", "team_reward"]
+
+REWARD_TERMS = ("formation_error", "barycenter_error", "clearance_violation", "collision", "control_effort")
+"""Names of the reward terms, in the order they are summed."""
+
+
+@dataclass(frozen=True)
+class RewardOutput:
+    """Reward, its terms, the safety cost and the step quantities they come from.
+
+    Attributes:
+        reward: team reward, (B,).
+        terms: signed contribution of each term of :data:`REWARD_TERMS`, (B,) each;
+            they sum to ``reward``.
+        cost: safety cost, contacts during the step, (B,).
+        formation_error_m: (B,).
+        barycenter_error_m: (B,).
+        clearance_m: per-vessel clearance during the step, m, (B, n).
+        clearance_violation: the clearance term before weighting, (B,).
+        vessel_contact: vessel pairs in contact during the step, (B, n, n), i < j.
+        obstacle_contact: vessel-obstacle contacts during the step, (B, n, O).
+        control_effort: (B,).
+    """
+
+    reward: np.ndarray
+    terms: dict[str, np.ndarray]
+    cost: np.ndarray
+    formation_error_m: np.ndarray
+    barycenter_error_m: np.ndarray
+    clearance_m: np.ndarray
+    clearance_violation: np.ndarray
+    vessel_contact: np.ndarray
+    obstacle_contact: np.ndarray
+    control_effort: np.ndarray
+
+    @property
+    def contacts(self) -> np.ndarray:
+        """Contacts during the step, (B,)."""
+        return self.vessel_contact.sum(axis=(1, 2)) + self.obstacle_contact.sum(axis=(1, 2))
+
+
+def team_reward(config: FleetConfig, state: FleetState, record: StepRecord, sigma_bd: np.ndarray) -> RewardOutput:
+    """Team reward of one guidance step.
+
+    Args:
+        config: the mission; uses ``reward`` (weights), ``guidance.safe_distance`` and
+            ``vessel.hull_radius``.
+        state: fleet state after the step (batch B).
+        record: what happened during the step.
+        sigma_bd: desired barycenter at ``state.time``, m, (B, 2).
+    """
+    weights = config.reward
+    safe_distance = config.guidance.safe_distance
+    fe = formation_error(state.positions, state.offsets)
+    be = barycenter_error(state.positions, sigma_bd)
+    clearance = vessel_clearance(record.min_vessel_distance, record.min_obstacle_distance)
+    violation = np.mean(np.clip(safe_distance - clearance, 0.0, safe_distance) / safe_distance, axis=-1)
+    vessel_contact, obstacle_contact = contact_pairs(
+        record.min_vessel_distance, record.min_obstacle_distance, config.vessel.hull_radius
+    )
+    contacts = (vessel_contact.sum(axis=(1, 2)) + obstacle_contact.sum(axis=(1, 2))).astype(float)
+    effort = control_effort(record.tau_mean_square)
+    terms = {
+        "formation_error": -weights.formation_error * fe,
+        "barycenter_error": -weights.barycenter_error * be,
+        "clearance_violation": -weights.clearance_violation * violation,
+        "collision": -weights.collision * contacts,
+        "control_effort": -weights.control_effort * effort,
+    }
+    reward = np.zeros_like(fe)
+    for name in REWARD_TERMS:
+        reward = reward + terms[name]
+    return RewardOutput(
+        reward=reward,
+        terms=terms,
+        cost=contacts,
+        formation_error_m=fe,
+        barycenter_error_m=be,
+        clearance_m=clearance,
+        clearance_violation=violation,
+        vessel_contact=vessel_contact,
+        obstacle_contact=obstacle_contact,
+        control_effort=effort,
+    )
