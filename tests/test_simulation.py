@@ -138,3 +138,25 @@ def test_shape_errors_name_the_expected_shape() -> None:
     state = sim.reset(0)
     with pytest.raises(ValueError, match=r"expected \(2, 3, 2\)"):
         sim.step(state, np.zeros((2, 3)))
+
+
+def test_formation_closer_than_safe_distance_is_rejected():
+    from usv_formation_env.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"formation slots are 8\.57 m apart.*safe_distance=15"):
+        FleetSimulation(make_config("paper2006", formation={"shape": "line", "size": 30.0}))
+    FleetSimulation(make_config("paper2006", formation={"shape": "line", "size": 60.0}))  # 17.1 m apart: fine
+
+
+def test_lead_gain_fades_for_vanishing_commands():
+    from usv_formation_env.config import ControllerConfig
+    from usv_formation_env.control import controller_gains, course_speed_control
+
+    gains = controller_gains(ControllerConfig())
+    # Heading north, drifting to starboard (east) at 0.05 m/s, commanded 0.1 m/s north: the
+    # lead gain is 3 * 0.1 / 0.5 = 0.6, so the course command is the direction of
+    # (0.1, 0) + 0.6 ((0.1, 0) - (0, 0.05)) = (0.16, -0.03), not of (0.4, -0.15) with k_v = 3.
+    out = course_speed_control(gains, 0.0, 0.0, 0.05, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.01)
+    assert out[4] == pytest.approx(np.arctan2(-0.03, 0.16), abs=1e-12)
+    fast = course_speed_control(gains, 0.0, 0.0, 0.05, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.01)
+    assert fast[4] == pytest.approx(np.arctan2(-0.15, 4.0), abs=1e-12)  # full k_v = 3 above 0.5 m/s

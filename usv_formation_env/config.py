@@ -173,6 +173,9 @@ class ControllerConfig:
             which damps the sideways drift that an underactuated hull cannot resist
             directly; the speed command U_NSB is unchanged. 0 = the paper's law
             (default 3).
+        course_lead_speed: m/s. For commands slower than this the lead gain is
+            k_v |v_NSB| / course_lead_speed, so that near a set-point without current,
+            where v_NSB vanishes, the drift cannot swing the course command round.
         surge_speed: "signed" feeds back sign(u) U; "unsigned" feeds back U >= 0 as
             printed, which is positive feedback for a vessel pushed astern (it diverges
             in a current) and is kept only to show that.
@@ -194,6 +197,7 @@ class ControllerConfig:
     k_i3: float = 0.1
     k_d3: float = 8.0
     course_lead_gain: float = 3.0
+    course_lead_speed: float = 0.5
     surge_speed: Literal["signed", "unsigned"] = "signed"
     course_speed_threshold: float = 0.3
     command_speed_threshold: float = 0.05
@@ -208,7 +212,7 @@ class ControllerConfig:
             _positive(owner, name, getattr(self, name))
         for name in ("k_i1", "k_i3", "k_d3", "course_speed_threshold", "command_speed_threshold", "course_lead_gain"):
             _non_negative(owner, name, getattr(self, name))
-        for name in ("surge_integral_limit", "yaw_integral_limit"):
+        for name in ("surge_integral_limit", "yaw_integral_limit", "course_lead_speed"):
             _positive(owner, name, getattr(self, name))
         _choice(owner, "surge_speed", self.surge_speed, ("signed", "unsigned"))
         for name in ("max_surge_force", "max_yaw_moment"):

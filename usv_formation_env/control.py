@@ -70,6 +70,7 @@ def controller_gains(config: ControllerConfig) -> tuple[float, ...]:
         config.k_i3,
         config.k_d3,
         config.course_lead_gain,
+        config.course_lead_speed,
         1.0 if config.surge_speed == "signed" else 0.0,
         max(config.course_speed_threshold, 1e-9),
         config.command_speed_threshold,
@@ -92,7 +93,9 @@ def course_speed_control(gains, psi, u, v, r, cmd_n, cmd_e, surge_int, yaw_int, 
     Returns:
         (tau1 (N), tau3 (N m), surge integral, yaw integral, course command).
     """
-    k_p1, k_i1, k_p3, k_i3, k_d3, lead, signed, threshold, cmd_threshold, surge_lim, yaw_lim, max_tau1, max_tau3 = gains
+    k_p1, k_i1, k_p3, k_i3, k_d3, lead, lead_speed, signed, threshold, cmd_threshold, surge_lim, yaw_lim, max_tau1, max_tau3 = (
+        gains
+    )
     speed = np.hypot(u, v)
     speed_fb = select((signed > 0.5) & (u < 0.0), -speed, speed)
     # Course feedback chi = psi + beta only while the vessel makes headway; the sideslip
@@ -103,11 +106,14 @@ def course_speed_control(gains, psi, u, v, r, cmd_n, cmd_e, surge_int, yaw_int, 
 
     speed_cmd = np.hypot(cmd_n, cmd_e)
     # Course lead: steer along v_NSB + k_v (v_NSB - p_dot), p_dot the velocity over ground.
+    # Below lead_speed the gain shrinks with the command, so that the lead's effect on the
+    # course angle stays bounded (k_v / lead_speed) as the command vanishes.
     c = np.cos(psi)
     s = np.sin(psi)
-    steer_n = cmd_n + lead * (cmd_n - (c * u - s * v))
-    steer_e = cmd_e + lead * (cmd_e - (s * u + c * v))
-    defined = np.hypot(steer_n, steer_e) > cmd_threshold
+    k_v = lead * np.minimum(speed_cmd / lead_speed, 1.0)
+    steer_n = cmd_n + k_v * (cmd_n - (c * u - s * v))
+    steer_e = cmd_e + k_v * (cmd_e - (s * u + c * v))
+    defined = (speed_cmd > cmd_threshold) & (np.hypot(steer_n, steer_e) > cmd_threshold)
     course_cmd = select(defined, np.arctan2(steer_e, steer_n), course_held)
 
     error = wrap_angle(course_cmd - course)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .config import FleetConfig
+from .config import ConfigError, FleetConfig
 from .control import ControllerState, controller_gains, initial_controller_state, maneuvering_control
 from .dynamics import VesselModel, rk4_step
 from .geometry import unit_or_default
@@ -97,6 +97,25 @@ def episode_seeds(seed: int | Sequence[int | None] | None, batch_size: int) -> l
     return [None if s is None else int(s) for s in seeds]
 
 
+def _check_slot_spacing(template: np.ndarray, safe_distance: float) -> None:
+    """Formation slots closer than the safe distance can never be reached by NSB.
+
+    Each vessel's avoidance task (highest priority) keeps its neighbours ``safe_distance``
+    away, so such a formation never forms and the fleet circles for ever.
+    """
+    diff = template[:, :, None, :] - template[:, None, :, :]
+    dist = np.sqrt(np.einsum("bijc,bijc->bij", diff, diff))
+    n = template.shape[1]
+    dist[:, np.arange(n), np.arange(n)] = np.inf
+    closest = float(dist.min())
+    if closest < safe_distance:
+        raise ConfigError(
+            f"formation slots are {closest:.2f} m apart, closer than guidance.safe_distance={safe_distance} m: the "
+            "obstacle-avoidance task keeps vessels that far apart, so the formation could never form; enlarge "
+            "formation.size, use fewer vessels or lower safe_distance"
+        )
+
+
 class FleetSimulation:
     """Physics, maneuvering control and NSB guidance of a batch of episodes.
 
@@ -111,6 +130,7 @@ class FleetSimulation:
         self.world = world if world is not None else World.from_config(config, batch_size)
         if self.world.template.shape[1] != config.n_vessels:
             raise ValueError(f"world has {self.world.template.shape[1]} vessels, config has n_vessels={config.n_vessels}")
+        _check_slot_spacing(self.world.template, config.guidance.safe_distance)
         self.model = VesselModel.from_config(config.vessel)
         self.batch_size = self.world.batch_size
         self.n_vessels = config.n_vessels
