@@ -364,6 +364,20 @@ class SegmentObstacle:
         return np.array([self.start, self.end], dtype=float)
 
 
+def _set_vertices(obj: Any, minimum: int) -> tuple[Vec2, ...]:
+    """Validate and normalise ``obj.vertices_ne`` to a tuple of (north, east) float pairs."""
+    owner = type(obj).__name__
+    try:
+        raw = list(obj.vertices_ne)
+    except TypeError:
+        _fail(owner, "vertices_ne", obj.vertices_ne, "expected a sequence of (north, east) pairs")
+    verts = tuple(_vec2(owner, f"vertices_ne[{k}]", v) for k, v in enumerate(raw))
+    if len(verts) < minimum:
+        _fail(owner, "vertices_ne", obj.vertices_ne, f"needs at least {minimum} vertices")
+    object.__setattr__(obj, "vertices_ne", verts)
+    return verts
+
+
 @dataclass(frozen=True, kw_only=True)
 class PolylineObstacle:
     """An open chain of segments through ``vertices`` [(north, east), ...], m."""
@@ -371,10 +385,7 @@ class PolylineObstacle:
     vertices_ne: tuple[Vec2, ...]
 
     def __post_init__(self) -> None:
-        verts = tuple(_vec2("PolylineObstacle", f"vertices_ne[{k}]", v) for k, v in enumerate(self.vertices_ne))
-        if len(verts) < 2:
-            _fail("PolylineObstacle", "vertices_ne", self.vertices_ne, "needs at least 2 vertices")
-        object.__setattr__(self, "vertices_ne", verts)
+        _set_vertices(self, minimum=2)
 
     def vertices(self) -> np.ndarray:
         return np.array(self.vertices_ne, dtype=float)
@@ -387,16 +398,12 @@ class PolygonObstacle:
     vertices_ne: tuple[Vec2, ...]
 
     def __post_init__(self) -> None:
-        verts = tuple(_vec2("PolygonObstacle", f"vertices_ne[{k}]", v) for k, v in enumerate(self.vertices_ne))
-        if len(verts) < 3:
-            _fail("PolygonObstacle", "vertices_ne", self.vertices_ne, "needs at least 3 vertices")
-        arr = np.array(verts)
+        arr = np.array(_set_vertices(self, minimum=3))
         edges = np.roll(arr, -1, axis=0) - arr
         nxt = np.roll(edges, -1, axis=0)
         cross = edges[:, 0] * nxt[:, 1] - edges[:, 1] * nxt[:, 0]
         if not (np.all(cross > 0) or np.all(cross < 0)):
             _fail("PolygonObstacle", "vertices_ne", self.vertices_ne, "must be a strictly convex polygon (vertices in order)")
-        object.__setattr__(self, "vertices_ne", verts)
 
     def vertices(self) -> np.ndarray:
         return np.array(self.vertices_ne, dtype=float)

@@ -15,10 +15,11 @@ import numpy as np
 
 from .config import FleetConfig
 from .geometry import wrap_angle
+from .guidance.nsb import GuidanceOutput
 from .metrics import barycenter_error, contact_pairs, control_effort, formation_error
-from .simulation import FleetSimulation, episode_seeds
+from .simulation import FleetSimulation, FleetState, StepRecord, episode_seeds
 
-__all__ = ["MissionRecord", "run_mission", "summarize"]
+__all__ = ["MissionRecord", "MissionRecorder", "run_mission", "summarize"]
 
 FINAL_WINDOW_S = 10.0
 """Final metrics average over the last this many seconds of the mission."""
@@ -74,6 +75,70 @@ class MissionRecord:
         return barycenter_error(self.eta[..., :2].reshape(t * b, n, 2), self.sigma_bd.reshape(t * b, 2)).reshape(t, b)
 
 
+class MissionRecorder:
+    """Accumulates a :class:`MissionRecord` one guidance step at a time.
+
+    ``run_mission`` drives it with NSB; any other loop over a
+    :class:`~usv_formation_env.simulation.FleetSimulation` (an environment, another
+    policy) can feed it the same way, so that the summaries and acceptance checks apply.
+
+    Args:
+        sim: the simulation being recorded.
+        state: its initial state.
+        seeds: the episode seeds, one per episode of the batch.
+    """
+
+    def __init__(self, sim: FleetSimulation, state: FleetState, seeds: Sequence[int | None]) -> None:
+        self._sim = sim
+        self._seeds = list(seeds)
+        self._hull = sim.config.vessel.hull_radius
+        self._previous: tuple[np.ndarray, np.ndarray] | None = None
+        self._rows: dict[str, list[Any]] = {name: [] for name in _STATE_FIELDS + _STEP_FIELDS}
+        self._add_state(state)
+
+    def _add_state(self, state: FleetState) -> None:
+        rows = self._rows
+        rows["time"].append(state.time[0])
+        rows["eta"].append(state.eta)
+        rows["nu"].append(state.nu)
+        rows["offsets"].append(state.offsets)
+        rows["sigma_bd"].append(self._sim.barycenter_reference(state.time)[0])
+
+    def add(self, guidance: GuidanceOutput, state: FleetState, record: StepRecord) -> None:
+        """Record one step: the guidance computed before it, the state after it, what happened in it."""
+        ves, obs = contact_pairs(record.min_vessel_distance, record.min_obstacle_distance, self._hull)
+        onsets = ves.sum(axis=(1, 2)) + obs.sum(axis=(1, 2))
+        if self._previous is not None:  # count pairs coming into contact, not steps in contact
+            onsets = (ves & ~self._previous[0]).sum(axis=(1, 2)) + (obs & ~self._previous[1]).sum(axis=(1, 2))
+        self._previous = (ves, obs)
+        self._add_state(state)
+        rows = self._rows
+        rows["obstacle_error"].append(guidance.obstacle_error)
+        rows["obstacle_active"].append(guidance.obstacle_tasks.active.sum(axis=-1))
+        rows["min_vessel_distance"].append(record.min_vessel_distance.min(axis=-1))
+        rows["min_obstacle_distance"].append(record.min_obstacle_distance.min(axis=-1, initial=np.inf))
+        rows["collisions"].append(onsets)
+        rows["control_effort"].append(control_effort(record.tau_mean_square))
+
+    def finish(self) -> MissionRecord:
+        """The record of everything added so far."""
+        arrays = {name: np.asarray(rows) if name == "time" else np.stack(rows) for name, rows in self._rows.items()}
+        return MissionRecord(
+            config=self._sim.config, seeds=self._seeds, obstacles=self._sim.world.obstacles.segments[0], **arrays
+        )
+
+
+_STATE_FIELDS = ["time", "eta", "nu", "offsets", "sigma_bd"]
+_STEP_FIELDS = [
+    "obstacle_error",
+    "obstacle_active",
+    "min_vessel_distance",
+    "min_obstacle_distance",
+    "collisions",
+    "control_effort",
+]
+
+
 def run_mission(
     config: FleetConfig,
     seed: int | Sequence[int | None] | None = 0,
@@ -94,56 +159,15 @@ def run_mission(
     seeds = episode_seeds(seed, batch_size)
     sim = FleetSimulation(config, batch_size=batch_size)
     state = sim.reset(seeds)
+    recorder = MissionRecorder(sim, state, seeds)
     steps = config.simulation.guidance_steps
-    times, etas, nus, offsets, refs = (
-        [state.time[0]],
-        [state.eta],
-        [state.nu],
-        [state.offsets],
-        [sim.barycenter_reference(state.time)[0]],
-    )
-    obs_err, obs_act, min_ves, min_obs, collisions, effort = [], [], [], [], [], []
-    prev_ves = prev_obs = None
-    hull = config.vessel.hull_radius
     for k in range(steps):
-        out = sim.guidance(state)
-        state, record = sim.step(state, out.velocity)
-        ves, obs = contact_pairs(record.min_vessel_distance, record.min_obstacle_distance, hull)
-        onsets = (
-            ves.sum(axis=(1, 2)) + obs.sum(axis=(1, 2))
-            if prev_ves is None
-            else ((ves & ~prev_ves).sum(axis=(1, 2)) + (obs & ~prev_obs).sum(axis=(1, 2)))
-        )
-        prev_ves, prev_obs = ves, obs
-        times.append(state.time[0])
-        etas.append(state.eta)
-        nus.append(state.nu)
-        offsets.append(state.offsets)
-        refs.append(sim.barycenter_reference(state.time)[0])
-        obs_err.append(out.obstacle_error)
-        obs_act.append(out.obstacle_tasks.active.sum(axis=-1))
-        min_ves.append(record.min_vessel_distance.min(axis=-1))
-        min_obs.append(record.min_obstacle_distance.min(axis=-1, initial=np.inf))
-        collisions.append(onsets)
-        effort.append(control_effort(record.tau_mean_square))
+        guidance = sim.guidance(state)
+        state, record = sim.step(state, guidance.velocity)
+        recorder.add(guidance, state, record)
         if progress is not None:
             progress(k + 1, steps)
-    return MissionRecord(
-        config=config,
-        seeds=seeds,
-        time=np.asarray(times),
-        eta=np.stack(etas),
-        nu=np.stack(nus),
-        offsets=np.stack(offsets),
-        sigma_bd=np.stack(refs),
-        obstacle_error=np.stack(obs_err),
-        obstacle_active=np.stack(obs_act),
-        min_vessel_distance=np.stack(min_ves),
-        min_obstacle_distance=np.stack(min_obs),
-        collisions=np.stack(collisions),
-        control_effort=np.stack(effort),
-        obstacles=sim.world.obstacles.segments[0],
-    )
+    return recorder.finish()
 
 
 def summarize(record: MissionRecord, episode: int = 0) -> dict[str, Any]:
