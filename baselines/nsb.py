@@ -7,8 +7,6 @@ from typing import Any
 
 import numpy as np
 
-from usv_formation_env.actions import velocity_to_action
-
 from .base import Policy
 
 __all__ = ["NSBPolicy"]
@@ -40,6 +38,7 @@ class NSBPolicy(Policy):
                 "in 'thrust' mode the maneuvering controller that turns NSB velocities into forces is bypassed"
             )
         self.saturated_steps = 0
+        self._index = {a: i for i, a in enumerate(self.env.possible_agents)}
 
     def velocity(self) -> np.ndarray:
         """The NSB velocity command of the current state, NED, m/s, (n, 2)."""
@@ -48,12 +47,12 @@ class NSBPolicy(Policy):
     def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         agents = self._check_observations(observations)
         env = self.env
-        index = {a: i for i, a in enumerate(env.possible_agents)}
         if env.action_mode == "residual":
             return {a: np.zeros(2, dtype=np.float32) for a in agents}
         velocity = self.velocity()
         scale = env.config.env.velocity_scale
-        if np.any(np.abs(velocity) > scale):
+        if np.abs(velocity).max() > scale:
             self.saturated_steps += 1
-        action = velocity_to_action(velocity, scale)
-        return {a: action[index[a]] for a in agents}
+        # env.nsb_action() is velocity_to_action(velocity, scale), cached per state.
+        action = env.nsb_action()
+        return {a: action[self._index[a]] for a in agents}

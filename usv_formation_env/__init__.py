@@ -9,20 +9,25 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
+from .batched import BatchedFleetEnv, batched_env
 from .config import ConfigError, FleetConfig
 from .scenarios import SCENARIOS, make_config, register_scenario
 from .simulation import FleetSimulation, FleetState
 
 if TYPE_CHECKING:
     from .env.parallel import UsvFormationEnv, WorldSampler
+    from .env.sb3 import VesselSlotVecEnv
 
 __all__ = [
     "SCENARIOS",
+    "BatchedFleetEnv",
     "ConfigError",
     "FleetConfig",
     "FleetSimulation",
     "FleetState",
+    "batched_env",
     "make_config",
+    "make_vec_env",
     "parallel_env",
     "register_scenario",
 ]
@@ -51,6 +56,28 @@ def parallel_env(
         world_sampler=world_sampler,
         **overrides,
     )
+
+
+def make_vec_env(
+    scenario: str | None = "paper2006",
+    num_envs: int = 1,
+    action_mode: str | None = None,
+    seed: int | None = None,
+    **kwargs: Any,
+) -> VesselSlotVecEnv:
+    """The stable-baselines3 ``VecEnv`` of ``num_envs`` batched episodes, one slot per (episode, vessel).
+
+    See :mod:`usv_formation_env.env.sb3`; needs stable-baselines3 (``pip install -e ".[train]"``).
+    Other keyword arguments are those of :func:`batched_env`.
+    """
+    try:
+        from .env.sb3 import make_vec_env as _make_vec_env
+    except ImportError as exc:
+        if exc.name not in ("stable_baselines3", "torch"):
+            raise
+        raise ImportError('make_vec_env needs stable-baselines3: pip install -c constraints.txt -e ".[train]"') from exc
+
+    return _make_vec_env(scenario=scenario, num_envs=num_envs, action_mode=action_mode, seed=seed, **kwargs)
 
 
 __version__ = "0.1.0"

@@ -7,7 +7,13 @@ Commands:
   and writes the paper's Figs. 3-7 as PNG, ``mission.gif`` and ``metrics.json`` into DIR.
 - ``check [--scenario NAME] [--seeds N] [--first-seed S] [--json PATH]``: runs N seeds
   in one batch and applies the acceptance checks of :mod:`usv_formation_env.acceptance`;
-  exit status 1 if any seed fails one.
+  exit status 1 if any seed fails one. A procedural scenario runs seed by seed, each
+  in the world the env draws for that seed.
+- ``evaluate --policy NAME ... --scenario NAME ... --episodes K --seed S [--json PATH]
+  [--csv PATH] [--plot PATH] [--video-episodes N --video-dir DIR]``: scores policies on
+  the same seeds through the PettingZoo env (:mod:`usv_formation_env.evaluation`).
+- ``benchmark [--quick] [--json PATH] [--no-competitors]``: env-steps/s of the
+  PettingZoo and batched envs beside MPE and VMAS (:mod:`usv_formation_env.benchmark`).
 
 Adding a command: write ``add_arguments(parser)`` and ``run(args) -> exit code`` (import
 heavy dependencies inside ``run``) and add a :class:`Command` to :data:`COMMANDS`.
@@ -30,7 +36,7 @@ from typing import Any, TextIO
 
 from .config import ConfigError, config_to_dict
 from .render import PlotDependencyError
-from .scenarios import SCENARIOS, make_config
+from .scenarios import SCENARIOS, make_config, world_sampler_for
 
 __all__ = ["COMMANDS", "Command", "build_parser", "main", "progress_reporter"]
 
@@ -53,7 +59,7 @@ class Command:
 
 
 @contextmanager
-def progress_reporter(description: str, stream: TextIO | None = None) -> Iterator[Callable[[int, int], None]]:
+def progress_reporter(description: str, stream: TextIO | None = None, unit: str = "step") -> Iterator[Callable[[int, int], None]]:
     """A ``progress(step, total)`` callback: a tqdm bar if tqdm is installed, else a line every 10 %."""
     stream = sys.stderr if stream is None else stream
     try:
@@ -65,7 +71,7 @@ def progress_reporter(description: str, stream: TextIO | None = None) -> Iterato
 
         def update(step: int, total: int) -> None:
             if not bars:
-                bars.append(tqdm(total=total, desc=description, unit="step", file=stream, dynamic_ncols=True))
+                bars.append(tqdm(total=total, desc=description, unit=unit, file=stream, dynamic_ncols=True))
             bars[0].update(step - bars[0].n)
 
         try:
@@ -80,7 +86,7 @@ def progress_reporter(description: str, stream: TextIO | None = None) -> Iterato
         decile = (10 * step) // max(total, 1)
         if decile != last_decile[0]:
             last_decile[0] = decile
-            print(f"{description}: {step}/{total} steps ({100 * step / max(total, 1):.0f} %)", file=stream, flush=True)
+            print(f"{description}: {step}/{total} {unit}s ({100 * step / max(total, 1):.0f} %)", file=stream, flush=True)
 
     yield report
 
@@ -200,9 +206,20 @@ def run_check(args: argparse.Namespace) -> int:
     config = make_config(args.scenario)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     start = time.perf_counter()
-    with progress_reporter(f"{args.scenario}, {len(seeds)} seeds") as progress:
-        record = run_mission(config, seed=seeds, progress=progress)
-    results = check_mission(record)
+    sampler = world_sampler_for(args.scenario)
+    if sampler is None:
+        with progress_reporter(f"{args.scenario}, {len(seeds)} seeds") as progress:
+            record = run_mission(config, seed=seeds, progress=progress)
+        results = check_mission(record)
+    else:  # a procedural scenario: each seed has its own world, drawn as the env draws it
+        from .procedural import episode_config
+
+        results = []
+        with progress_reporter(f"{args.scenario}, {len(seeds)} seeds") as progress:
+            for k, seed in enumerate(seeds):
+                record = run_mission(episode_config(sampler, config, seed), seed=seed)
+                results.extend(check_mission(record))
+                progress(k + 1, len(seeds))
     names = list(results[0]["checks"])
     header = f"{'seed':>5} {'coll':>4} {'min ves (m)':>11} {'min obs (m)':>11} {'form (m)':>8} {'bary (m)':>8} {'hdg err':>7} {'max |r|':>8}  failed"
     print(header)
@@ -214,10 +231,11 @@ def run_check(args: argparse.Namespace) -> int:
             f"{_fmt(r['final_heading_error_deg'], digits=1):>7} {_fmt(r['final_max_yaw_rate_rad_s'], digits=4):>8}  {', '.join(failed) or '-'}"
         )
     passed = all(r["passed"] for r in results)
-    expected = results[0]["expected_offset_m"]
+    offsets = sorted({round(r["expected_offset_m"], 3) for r in results})
+    expected = f"{offsets[0]:.3f} m" if len(offsets) == 1 else f"{offsets[0]:.3f}-{offsets[-1]:.3f} m (per seed)"
     print(
         f"{sum(r['passed'] for r in results)}/{len(results)} seeds pass all checks ({', '.join(names)}); "
-        f"expected barycenter offset {expected:.3f} m along w; {time.perf_counter() - start:.1f} s"
+        f"expected barycenter offset {expected} along w; {time.perf_counter() - start:.1f} s"
     )
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -232,6 +250,139 @@ def run_check(args: argparse.Namespace) -> int:
     return 0 if passed else 1
 
 
+# ---------------------------------------------------------------------------- evaluate
+def _add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
+    from .evaluation import policy_names
+
+    parser.add_argument(
+        "--policy",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help=f"policy to score, repeatable (default: nsb, motor_schema and random; known: {', '.join(policy_names())})",
+    )
+    parser.add_argument(
+        "--scenario",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help=f"scenario, repeatable (default: paper2006; known: {', '.join(SCENARIOS)})",
+    )
+    parser.add_argument("--episodes", type=int, default=20, help="episodes per policy and scenario (default: 20)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode; seeds are consecutive (default: 0)")
+    parser.add_argument("--json", type=Path, default=None, help="write the summary (means and 95%% intervals) as JSON")
+    parser.add_argument("--csv", type=Path, default=None, help="write every episode's metrics as CSV")
+    parser.add_argument("--plot", type=Path, default=None, help="write a comparison plot (PNG; needs the plot extra)")
+    parser.add_argument("--video-episodes", type=int, default=0, metavar="N", help="GIFs of the first N episodes of each policy")
+    parser.add_argument("--video-dir", type=Path, default=None, help="directory of the GIFs (with --video-episodes)")
+    parser.add_argument(
+        "--max-time",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="override the mission length, s (default: the scenario's; short missions are for smoke tests)",
+    )
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    """Score every policy on the same seeds of every scenario; print a table, write JSON/CSV/plot/videos."""
+    from .evaluation import METRICS, PolicyUnavailableError, evaluate
+
+    if args.episodes < 1:
+        raise ConfigError(f"--episodes={args.episodes} is invalid: must be >= 1")
+    if args.seed < 0:
+        raise ConfigError(f"--seed={args.seed} is invalid: must be >= 0")
+    if args.video_episodes and args.video_dir is None:
+        raise ConfigError("--video-episodes needs --video-dir")
+    if args.plot is not None or args.video_episodes:
+        from .render import require_matplotlib
+
+        require_matplotlib()  # fail before simulating, not after
+    policies = args.policy or ["nsb", "motor_schema", "random"]
+    scenarios = args.scenario or ["paper2006"]
+    seeds = list(range(args.seed, args.seed + args.episodes))
+    start = time.perf_counter()
+    try:
+        with progress_reporter(f"evaluate {len(policies)} policies x {len(scenarios)} scenarios", unit="episode") as progress:
+            result = evaluate(
+                policies,
+                scenarios,
+                seeds,
+                max_time=args.max_time,
+                progress=progress,
+                video_episodes=args.video_episodes,
+                video_dir=args.video_dir,
+            )
+    except PolicyUnavailableError as exc:
+        print(f"{PROG} evaluate: error: {exc}", file=sys.stderr)
+        return 1
+    for scenario in scenarios:
+        print(
+            f"\n{scenario}: {len(seeds)} episodes per policy, seeds {seeds[0]}-{seeds[-1]}; mean [95% interval] "
+            "(Student t; Wilson for success)\n"
+        )
+        print(result.table(scenario))
+        times = ", ".join(f"{p} {result.seconds[(scenario, p)]:.1f} s" for p in policies)
+        print(f"\nwall time: {times}")
+    if args.json is not None:
+        result.write_json(args.json)
+    if args.csv is not None:
+        result.write_csv(args.csv)
+    if args.plot is not None:
+        result.plot(args.plot)
+    written = [str(p) for p in (args.json, args.csv, args.plot) if p is not None] + [str(v) for v in result.videos]
+    print(
+        f"{len(METRICS)} metrics, {len(policies) * len(scenarios) * len(seeds)} episodes in "
+        f"{time.perf_counter() - start:.1f} s" + (f"; wrote {', '.join(written)}" if written else "")
+    )
+    return 0
+
+
+# --------------------------------------------------------------------------- benchmark
+def _add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quick", action="store_true", help="tiny budgets, a few seconds (checks that it runs; for CI)")
+    parser.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the results, ratios and machine as JSON")
+    parser.add_argument("--no-competitors", action="store_true", help="skip MPE and VMAS")
+    parser.add_argument("--repeats", type=int, default=None, help="timed repeats per measurement (default: 5; quick: 1)")
+    parser.add_argument("--seconds", type=float, default=None, help="seconds per repeat (default: 1; quick: 0.05)")
+
+
+def run_benchmark(args: argparse.Namespace) -> int:
+    """Measure the envs' throughput (and MPE's and VMAS's when the bench extra is installed)."""
+    import dataclasses
+
+    from .benchmark import BenchmarkPlan, write_json
+    from .benchmark import run_benchmark as _run
+
+    plan = BenchmarkPlan.quick() if args.quick else BenchmarkPlan()
+    if args.repeats is not None:
+        if args.repeats < 1:
+            raise ConfigError(f"--repeats={args.repeats} is invalid: must be >= 1")
+        plan = dataclasses.replace(plan, repeats=args.repeats)
+    if args.seconds is not None:
+        if not args.seconds > 0:
+            raise ConfigError(f"--seconds={args.seconds} is invalid: must be > 0")
+        plan = dataclasses.replace(plan, seconds_per_repeat=args.seconds)
+    if args.no_competitors:
+        plan = dataclasses.replace(plan, competitors=False)
+    machine = f"{platform_summary()}"
+    print(machine, flush=True)
+    report = _run(plan, log=lambda line: print(line, flush=True))
+    report["command"] = "usv-formation benchmark" + (" --quick" if args.quick else "")
+    if args.json is not None:
+        write_json(_json_safe(report), args.json)
+        print(f"wrote {args.json}")
+    return 0
+
+
+def platform_summary() -> str:
+    from .benchmark import machine_info
+
+    m = machine_info()
+    load = ", ".join(f"{x:.1f}" for x in m["load_average"] or [])
+    return f"{m['date']}  {m['cpu']} ({m['cores']} cores)  {m['platform']}  python {m['python']}  load average {load}"
+
+
 COMMANDS: dict[str, Command] = {
     "reproduce": Command(
         help="run the paper's case study under NSB and write Figs. 3-7, an animation and metrics.json",
@@ -242,6 +393,16 @@ COMMANDS: dict[str, Command] = {
         help="run a scenario under NSB on many seeds and apply the case study's acceptance checks",
         add_arguments=_add_check_arguments,
         run=run_check,
+    ),
+    "evaluate": Command(
+        help="score policies (NSB, Motor Schema, random, ...) on the same seeds: table, JSON, CSV, plot, videos",
+        add_arguments=_add_evaluate_arguments,
+        run=run_evaluate,
+    ),
+    "benchmark": Command(
+        help="measure env-steps/s of the PettingZoo and batched envs beside PettingZoo MPE and VMAS",
+        add_arguments=_add_benchmark_arguments,
+        run=run_benchmark,
     ),
 }
 """Subcommands by name; add an entry to add a command."""

@@ -13,14 +13,18 @@ only when a simulation uses ``backend="numba"`` (or ``"auto"`` with numba instal
 
 from __future__ import annotations
 
+import functools
 import types
 from collections.abc import Callable
 
 import numba
 import numpy as np
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
-from . import control, dynamics, geometry, obstacles
+from . import control, dynamics, geometry, metrics, observation, obstacles
 from .guidance import nsb
+from .metrics import EpisodeTally
+from .reward import REWARD_TERMS, RewardOutput
 
 __all__ = ["advance_kernel", "available", "nsb_kernel"]
 
@@ -62,16 +66,23 @@ _augmented = _compile(nsb.augmented_level, select=_select, project=_project)
 _pinv2 = _compile(geometry.pinv_sym2_entries, select=_select)
 
 _UNIT_EPS = 1e-9  # as geometry.unit_or_default: a shorter offset maps to north
+# Parameter tuples travel as float64 arrays (numba unboxes a tuple of floats about 30 times
+# slower than an array) and become tuples again inside the compiled loops.
+NUM_COEFFICIENTS = 10
+NUM_GAINS = 14
+NUM_NSB_PARAMS = 8
 _GROUP_OFFSET = nsb._GROUP_OFFSET
 
 
 def _advance_loop(
-    eta, nu, surge_int, yaw_int, course_cmd, command, thrust, coef, gains, current,
+    eta, nu, surge_int, yaw_int, course_cmd, command, thrust, coef_array, gains_array, current,
     segments, orientation, valid, control_steps, physics_steps, dt, control_dt,
     tau_sq, min_ves, min_obs,
 ):  # fmt: skip
     batch, n = eta.shape[0], eta.shape[1]
     num_obs, num_seg = segments.shape[1], segments.shape[2]
+    coef = to_fixed_tuple(coef_array, NUM_COEFFICIENTS)
+    gains = to_fixed_tuple(gains_array, NUM_GAINS)
     for b in numba.prange(batch):
         w_n = current[b, 0]
         w_e = current[b, 1]
@@ -134,8 +145,8 @@ def advance_kernel(
     course_cmd: np.ndarray,
     command: np.ndarray,
     thrust: bool,
-    coef: tuple[float, ...],
-    gains: tuple[float, ...],
+    coef: np.ndarray,
+    gains: np.ndarray,
     current: np.ndarray,
     segments: np.ndarray,
     orientation: np.ndarray,
@@ -149,7 +160,8 @@ def advance_kernel(
 
     Shapes as in :class:`~usv_formation_env.simulation.FleetState` and
     :class:`~usv_formation_env.obstacles.ObstacleField`; every array must be C-contiguous
-    float64 (bool for ``valid``) and is modified in place.
+    float64 (bool for ``valid``) and is modified in place; ``coef`` and ``gains`` are the
+    tuples of :attr:`VesselModel.coefficients` and :func:`controller_gains` as float64 arrays.
     """
     batch, n = eta.shape[:2]
     tau_sq = np.zeros((batch, n, 2))
@@ -168,7 +180,10 @@ def _nsb_loop(
     positions, offsets, sigma_bd, sigma_dot_bd, segments, orientation, valid, params, num_levels,
     velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error,
 ):  # fmt: skip
-    safe, lam_b, lam_f, lam_o, factor, literal, set_based, augmented = params
+    safe, lam_b, lam_f, lam_o, factor, literal_flag, set_based_flag, augmented_flag = to_fixed_tuple(params, NUM_NSB_PARAMS)
+    literal = literal_flag > 0.5
+    set_based = set_based_flag > 0.5
+    augmented = augmented_flag > 0.5
     batch, n = positions.shape[0], positions.shape[1]
     num_obs, num_seg = segments.shape[1], segments.shape[2]
     num_cand = num_obs + n
@@ -355,7 +370,7 @@ _nsb_parallel = numba.njit(cache=True, parallel=True)(_nsb_loop)
 
 
 def nsb_kernel(
-    params: tuple,
+    params: np.ndarray,
     num_levels: int,
     positions: np.ndarray,
     offsets: np.ndarray,
@@ -368,7 +383,7 @@ def nsb_kernel(
     """NSB command and obstacle tasks, compiled (the loops of :func:`~usv_formation_env.guidance.nsb.nsb_velocity`).
 
     ``params`` = (safe_distance, lambda_b, lambda_f, lambda_o, vessel_priority_factor,
-    literal rule, set-based activation, augmented projection). Returns (velocity, v_b,
+    literal rule, set-based activation, augmented projection) as a float64 array (flags 0 or 1). Returns (velocity, v_b,
     v_f, active, distance, r_hat, point, is_vessel, source, dropped, obstacle_error).
     """
     batch, n = positions.shape[:2]
@@ -389,3 +404,282 @@ def nsb_kernel(
         velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error,
     )  # fmt: skip
     return velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error
+
+
+# --------------------------------------------------------------------------- observations
+_heading = _compile(observation.heading_frame)
+_ned_vel = _compile(observation.ned_velocity)
+
+
+def _observation_loop(
+    eta, nu, offsets, sigma_bd, sigma_dot_bd, nsb, has_nsb, segments, orientation, valid, k_v, k_o, low, high, out,
+):  # fmt: skip
+    batch, n = eta.shape[0], eta.shape[1]
+    num_obs, num_seg = segments.shape[1], segments.shape[2]
+    m_v = min(k_v, n - 1)
+    m_o = min(k_o, num_obs)
+    for b in numba.prange(batch):
+        values = np.zeros(out.shape[2])
+        cos_psi = np.empty(n)
+        sin_psi = np.empty(n)
+        vel_n = np.empty(n)
+        vel_e = np.empty(n)
+        dist = np.empty(n)
+        taken_v = np.zeros(n, dtype=np.bool_)
+        obs_d = np.empty(num_obs)
+        obs_pn = np.empty(num_obs)
+        obs_pe = np.empty(num_obs)
+        taken_o = np.zeros(num_obs, dtype=np.bool_)
+        mean_n = 0.0
+        mean_e = 0.0
+        for i in range(n):
+            mean_n += eta[b, i, 0]
+            mean_e += eta[b, i, 1]
+            cos_psi[i] = np.cos(eta[b, i, 2])
+            sin_psi[i] = np.sin(eta[b, i, 2])
+            vel_n[i], vel_e[i] = _ned_vel(cos_psi[i], sin_psi[i], nu[b, i, 0], nu[b, i, 1])
+        mean_n /= n
+        mean_e /= n
+        for i in range(n):
+            c = cos_psi[i]
+            s = sin_psi[i]
+            p_n = eta[b, i, 0]
+            p_e = eta[b, i, 1]
+            values[0] = nu[b, i, 0]
+            values[1] = nu[b, i, 1]
+            values[2] = nu[b, i, 2]
+            values[3] = c
+            values[4] = s
+            values[5], values[6] = _heading(c, s, mean_n + offsets[b, i, 0] - p_n, mean_e + offsets[b, i, 1] - p_e)
+            values[7], values[8] = _heading(c, s, sigma_bd[b, 0] - mean_n, sigma_bd[b, 1] - mean_e)
+            values[9], values[10] = _heading(c, s, sigma_dot_bd[b, 0], sigma_dot_bd[b, 1])
+            col = 11
+            # The k_v nearest other vessels, ties to the lower index (a stable sort).
+            for j in range(n):
+                dist[j] = np.inf if j == i else np.hypot(eta[b, j, 0] - p_n, eta[b, j, 1] - p_e)
+                taken_v[j] = False
+            for slot in range(k_v):
+                if slot < m_v:
+                    pick = -1
+                    best = np.inf
+                    for j in range(n):
+                        if not taken_v[j] and (pick < 0 or dist[j] < best):
+                            best = dist[j]
+                            pick = j
+                    taken_v[pick] = True
+                    values[col], values[col + 1] = _heading(c, s, eta[b, pick, 0] - p_n, eta[b, pick, 1] - p_e)
+                    values[col + 2], values[col + 3] = _heading(c, s, vel_n[pick] - vel_n[i], vel_e[pick] - vel_e[i])
+                    values[col + 4] = 1.0
+                else:
+                    for f in range(5):
+                        values[col + f] = 0.0
+                col += 5
+            # The k_o nearest obstacles: closest point of each, as closest_obstacle_points finds it.
+            for o in range(num_obs):
+                best = np.inf
+                off_n = 0.0
+                off_e = 0.0
+                inside = orientation[b, o] != 0.0
+                for k in range(num_seg):
+                    d_n, d_e, cross = _offset(
+                        p_n,
+                        p_e,
+                        segments[b, o, k, 0, 0],
+                        segments[b, o, k, 0, 1],
+                        segments[b, o, k, 1, 0],
+                        segments[b, o, k, 1, 1],
+                    )
+                    d2 = d_n * d_n + d_e * d_e
+                    if d2 < best:
+                        best, off_n, off_e = d2, d_n, d_e
+                    if cross * orientation[b, o] <= 0.0:
+                        inside = False
+                norm = np.sqrt(off_n * off_n + off_e * off_e)
+                obs_d[o] = (-norm if inside else norm) if valid[b, o] else np.inf
+                obs_pn[o] = p_n - off_n
+                obs_pe[o] = p_e - off_e
+                taken_o[o] = False
+            for slot in range(k_o):
+                values[col] = 0.0
+                values[col + 1] = 0.0
+                values[col + 2] = 0.0
+                if slot < m_o:
+                    pick = -1
+                    best = np.inf
+                    for o in range(num_obs):
+                        if not taken_o[o] and (pick < 0 or obs_d[o] < best):
+                            best = obs_d[o]
+                            pick = o
+                    taken_o[pick] = True
+                    if obs_d[pick] < np.inf:
+                        values[col], values[col + 1] = _heading(c, s, obs_pn[pick] - p_n, obs_pe[pick] - p_e)
+                        values[col + 2] = 1.0
+                col += 3
+            if has_nsb:
+                values[col], values[col + 1] = _heading(c, s, nsb[b, i, 0], nsb[b, i, 1])
+            for f in range(out.shape[2]):
+                out[b, i, f] = np.float32(min(max(values[f], low[f]), high[f]))
+
+
+_observation_serial = numba.njit(cache=True)(_observation_loop)
+_observation_parallel = numba.njit(cache=True, parallel=True)(_observation_loop)
+
+
+def observation_kernel(layout, env, field, state, sigma_bd, sigma_dot_bd, nsb_velocity) -> np.ndarray:
+    """:func:`~usv_formation_env.observation.build_observations`, compiled: float32 (B, n, layout.size)."""
+    eta = state.eta
+    batch, n = eta.shape[:2]
+    out = np.empty((batch, n, layout.size), dtype=np.float32)
+    has_nsb = nsb_velocity is not None
+    nsb = np.ascontiguousarray(nsb_velocity) if has_nsb else np.zeros((batch, n, 2))
+    loop = _observation_parallel if batch >= PARALLEL_MIN_BATCH else _observation_serial
+    loop(
+        np.ascontiguousarray(eta), np.ascontiguousarray(state.nu), np.ascontiguousarray(state.offsets),
+        np.ascontiguousarray(sigma_bd), np.ascontiguousarray(sigma_dot_bd), nsb, has_nsb,
+        field.segments, field.orientation, field.valid, env.k_nearest_vessels, env.k_nearest_obstacles,
+        layout.low, layout.high, out,
+    )  # fmt: skip
+    return out
+
+
+# --------------------------------------------------------------------------- reward and tally
+_effort = _compile(metrics.vessel_effort)
+_shortfall = _compile(metrics.clearance_shortfall)
+
+
+def _score_loop(
+    positions, offsets, sigma_bd, tau_ms, min_ves, min_obs, weights, safe, hull,
+    prev_vessel, prev_obstacle, collisions, violations, min_clearance, effort_sum,
+    fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort, terms, reward, onsets,
+):  # fmt: skip
+    batch, n = positions.shape[0], positions.shape[1]
+    num_obs = min_obs.shape[2]
+    for b in numba.prange(batch):
+        mean_n = 0.0
+        mean_e = 0.0
+        for i in range(n):
+            mean_n += positions[b, i, 0]
+            mean_e += positions[b, i, 1]
+        mean_n /= n
+        mean_e /= n
+        sq = 0.0
+        short = 0.0
+        eff = 0.0
+        fleet_clearance = np.inf
+        count = 0
+        onset = 0
+        for i in range(n):
+            e_n = offsets[b, i, 0] - (positions[b, i, 0] - mean_n)
+            e_e = offsets[b, i, 1] - (positions[b, i, 1] - mean_e)
+            sq += e_n * e_n + e_e * e_e
+            c = np.inf
+            for j in range(n):
+                c = min(c, min_ves[b, i, j])
+                touch = j > i and min_ves[b, i, j] < 2.0 * hull
+                vessel_contact[b, i, j] = touch
+                if touch:
+                    count += 1
+                    if not prev_vessel[b, i, j]:
+                        onset += 1
+            for o in range(num_obs):
+                c = min(c, min_obs[b, i, o])
+                touch = min_obs[b, i, o] < hull
+                obstacle_contact[b, i, o] = touch
+                if touch:
+                    count += 1
+                    if not prev_obstacle[b, i, o]:
+                        onset += 1
+            clearance[b, i] = c
+            fleet_clearance = min(fleet_clearance, c)
+            short += _shortfall(c, safe)
+            eff += _effort(tau_ms[b, i, 0], tau_ms[b, i, 1])
+        fe[b] = np.sqrt(sq / n)
+        d_n = sigma_bd[b, 0] - mean_n
+        d_e = sigma_bd[b, 1] - mean_e
+        be[b] = np.sqrt(d_n * d_n + d_e * d_e)
+        violation[b] = short / n
+        effort[b] = eff / n
+        contacts[b] = count
+        onsets[b] = onset
+        terms[0, b] = -weights[0] * fe[b]
+        terms[1, b] = -weights[1] * be[b]
+        terms[2, b] = -weights[2] * violation[b]
+        terms[3, b] = -weights[3] * float(count)
+        terms[4, b] = -weights[4] * effort[b]
+        total = 0.0
+        for k in range(5):
+            total = total + terms[k, b]
+        reward[b] = total
+        collisions[b] += onset
+        if fleet_clearance < safe:
+            violations[b] += 1
+        min_clearance[b] = min(min_clearance[b], fleet_clearance)
+        effort_sum[b] += effort[b]
+
+
+_score_serial = numba.njit(cache=True)(_score_loop)
+_score_parallel = numba.njit(cache=True, parallel=True)(_score_loop)
+
+
+@functools.lru_cache(maxsize=64)
+def _reward_weights(weights) -> np.ndarray:
+    return np.array(
+        [
+            weights.formation_error,
+            weights.barycenter_error,
+            weights.clearance_violation,
+            weights.collision,
+            weights.control_effort,
+        ]
+    )
+
+
+def score_kernel(config, state, record, sigma_bd, tally):
+    """:func:`~usv_formation_env.reward.score_step`, compiled: (RewardOutput, EpisodeTally)."""
+    positions = np.ascontiguousarray(state.eta[..., :2])
+    batch, n = positions.shape[:2]
+    num_obs = record.min_obstacle_distance.shape[2]
+    if tally.obstacle_contact.shape[2] != num_obs:
+        raise ValueError(f"tally has {tally.obstacle_contact.shape[2]} obstacle slots, the step record {num_obs}")
+    rows = np.empty((10, batch))  # fe, be, violation, effort, reward, then the five terms
+    counts = np.empty((2, batch), dtype=np.int64)  # contacts, onsets
+    clearance = np.empty((batch, n))
+    vessel_contact = np.empty((batch, n, n), dtype=np.bool_)
+    obstacle_contact = np.empty((batch, n, num_obs), dtype=np.bool_)
+    collisions = tally.collisions.copy()
+    violations = tally.clearance_violations.copy()
+    min_clearance = tally.min_clearance_m.copy()
+    effort_sum = tally.control_effort_sum.copy()
+    fe, be, violation, effort, reward = rows[0], rows[1], rows[2], rows[3], rows[4]
+    terms = rows[5:]
+    loop = _score_parallel if batch >= PARALLEL_MIN_BATCH else _score_serial
+    loop(
+        positions, np.ascontiguousarray(state.offsets), np.ascontiguousarray(sigma_bd), record.tau_mean_square,
+        record.min_vessel_distance, record.min_obstacle_distance, _reward_weights(config.reward),
+        config.guidance.safe_distance, config.vessel.hull_radius, tally.vessel_contact, tally.obstacle_contact,
+        collisions, violations, min_clearance, effort_sum,
+        fe, be, clearance, violation, vessel_contact, obstacle_contact, counts[0], effort, terms, reward, counts[1],
+    )  # fmt: skip
+    out = RewardOutput(
+        reward=reward,
+        terms=dict(zip(REWARD_TERMS, terms)),
+        cost=counts[0].astype(float),
+        formation_error_m=fe,
+        barycenter_error_m=be,
+        clearance_m=clearance,
+        clearance_violation=violation,
+        vessel_contact=vessel_contact,
+        obstacle_contact=obstacle_contact,
+        control_effort=effort,
+        contacts=counts[0],
+    )
+    new_tally = EpisodeTally(
+        steps=tally.steps + 1,
+        collisions=collisions,
+        clearance_violations=violations,
+        min_clearance_m=min_clearance,
+        control_effort_sum=effort_sum,
+        vessel_contact=vessel_contact,
+        obstacle_contact=obstacle_contact,
+    )
+    return out, new_tally

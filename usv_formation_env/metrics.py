@@ -32,11 +32,13 @@ __all__ = [
     "YAW_MOMENT_REF_NM",
     "EpisodeTally",
     "barycenter_error",
+    "clearance_shortfall",
     "contact_pairs",
     "control_effort",
     "formation_error",
     "update_tally",
     "vessel_clearance",
+    "vessel_effort",
 ]
 
 SURGE_FORCE_REF_N = 31.6
@@ -67,10 +69,22 @@ def contact_pairs(
     return vessel, obstacle
 
 
+def vessel_effort(tau1_mean_square, tau3_mean_square):
+    """(tau1 / tau1_ref)^2 + (tau3 / tau3_ref)^2 of one vessel, elementwise (mean squares in N^2, (N m)^2).
+
+    The same source runs broadcast over numpy arrays and compiled by :mod:`usv_formation_env.kernels`.
+    """
+    return tau1_mean_square / SURGE_FORCE_REF_N**2 + tau3_mean_square / YAW_MOMENT_REF_NM**2
+
+
+def clearance_shortfall(clearance, safe_distance):
+    """max(0, d - c) / d capped at 1, elementwise: how far a clearance c (m) falls short of the safe distance d (m)."""
+    return np.minimum(np.maximum(safe_distance - clearance, 0.0), safe_distance) / safe_distance
+
+
 def control_effort(tau_mean_square: np.ndarray) -> np.ndarray:
     """Normalised control effort per episode, (B,). tau_mean_square: (B, n, 2)."""
-    scaled = tau_mean_square[..., 0] / SURGE_FORCE_REF_N**2 + tau_mean_square[..., 1] / YAW_MOMENT_REF_NM**2
-    return scaled.mean(axis=-1)
+    return vessel_effort(tau_mean_square[..., 0], tau_mean_square[..., 1]).mean(axis=-1)
 
 
 def vessel_clearance(min_vessel_distance: np.ndarray, min_obstacle_distance: np.ndarray) -> np.ndarray:
@@ -119,6 +133,33 @@ class EpisodeTally:
             vessel_contact=np.zeros((batch_size, n_vessels, n_vessels), dtype=bool),
             obstacle_contact=np.zeros((batch_size, n_vessels, n_obstacles), dtype=bool),
         )
+
+    def restart(self, episodes: np.ndarray, n_obstacles: int | None = None) -> EpisodeTally:
+        """This tally with the episodes at indices ``episodes`` emptied (a new tally).
+
+        ``n_obstacles`` widens the obstacle axis of the contacts to a grown obstacle field
+        (new slots hold no contact).
+        """
+        contact = self.obstacle_contact
+        if n_obstacles is not None and n_obstacles > contact.shape[-1]:
+            contact = np.concatenate([contact, np.zeros((*contact.shape[:-1], n_obstacles - contact.shape[-1]), bool)], -1)
+        else:
+            contact = contact.copy()
+        fields = {
+            "steps": 0,
+            "collisions": 0,
+            "clearance_violations": 0,
+            "min_clearance_m": np.inf,
+            "control_effort_sum": 0.0,
+            "vessel_contact": False,
+        }
+        out = {}
+        for name, value in fields.items():
+            array = getattr(self, name).copy()
+            array[episodes] = value
+            out[name] = array
+        contact[episodes] = False
+        return EpisodeTally(**out, obstacle_contact=contact)
 
     @property
     def mean_control_effort(self) -> np.ndarray:

@@ -6,7 +6,11 @@ builds; the tables of the fields, units and bounds are in the docstring of
 frame: x forward along the hull, y to starboard (the body axes of Fossen, rotated from
 NED by R(psi)^T). Every field is clipped to its bound, a sensor range: a value at the
 bound means "at least this much". Everything is computed in float64 and cast to
-float32 at the end, the only place where the precision drops.
+float32 at the end, the only place where the precision drops. With the compiled backend
+(``SimulationConfig.backend``) :func:`build_observations` runs the same elementwise
+functions (:func:`heading_frame`, :func:`ned_velocity`,
+:func:`~usv_formation_env.obstacles.segment_offset`) compiled per vessel
+(:func:`usv_formation_env.kernels.observation_kernel`); the two agree to round-off.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ import numpy as np
 
 from .config import EnvConfig, FleetConfig
 from .obstacles import closest_obstacle_points
-from .simulation import FleetSimulation, FleetState
+from .simulation import FleetSimulation, FleetState, compiled_kernels
 
 __all__ = [
     "POSITION_BOUND_M",
@@ -27,6 +31,8 @@ __all__ = [
     "Layout",
     "build_observations",
     "build_state",
+    "heading_frame",
+    "ned_velocity",
     "observation_layout",
     "state_layout",
 ]
@@ -141,17 +147,29 @@ def state_layout(config: FleetConfig) -> Layout:
     return _layout(fields)
 
 
+def heading_frame(cos_psi, sin_psi, x_n, x_e):
+    """R(psi)^T [x_n, x_e], elementwise: an NED vector as (forward, starboard) components.
+
+    The same source runs broadcast over numpy arrays and compiled per vessel by
+    :mod:`usv_formation_env.kernels`.
+    """
+    return cos_psi * x_n + sin_psi * x_e, -sin_psi * x_n + cos_psi * x_e
+
+
+def ned_velocity(cos_psi, sin_psi, u, v):
+    """Velocity over ground R(psi) [u, v] (m/s), elementwise: (north, east)."""
+    return cos_psi * u - sin_psi * v, sin_psi * u + cos_psi * v
+
+
 def _to_heading_frame(vec: np.ndarray, cos_psi: np.ndarray, sin_psi: np.ndarray) -> np.ndarray:
     """R(psi)^T vec for NED vectors (..., 2), with cos/sin broadcast against vec[..., 0]."""
-    return np.stack([cos_psi * vec[..., 0] + sin_psi * vec[..., 1], -sin_psi * vec[..., 0] + cos_psi * vec[..., 1]], axis=-1)
+    return np.stack(heading_frame(cos_psi, sin_psi, vec[..., 0], vec[..., 1]), axis=-1)
 
 
 def _ned_velocity(state: FleetState) -> np.ndarray:
     """Velocity over ground R(psi) [u, v] of every vessel, m/s, (B, n, 2)."""
     psi = state.eta[..., 2]
-    c, s = np.cos(psi), np.sin(psi)
-    u, v = state.nu[..., 0], state.nu[..., 1]
-    return np.stack([c * u - s * v, s * u + c * v], axis=-1)
+    return np.stack(ned_velocity(np.cos(psi), np.sin(psi), state.nu[..., 0], state.nu[..., 1]), axis=-1)
 
 
 def _clip_cast(values: np.ndarray, layout: Layout) -> np.ndarray:
@@ -164,6 +182,7 @@ def build_observations(
     sim: FleetSimulation,
     state: FleetState,
     nsb_velocity: np.ndarray | None = None,
+    reference: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Observations of every vessel, float32, shape (B, n, layout.size).
 
@@ -174,13 +193,24 @@ def build_observations(
         state: fleet state.
         nsb_velocity: the NSB command the residual mode adds to, NED, m/s, (B, n, 2);
             required exactly when the layout has the ``nsb`` fields.
+        reference: ``sim.barycenter_reference(state.time)`` if already computed.
     """
+    has_nsb = "nsb_x" in layout.names
+    if has_nsb != (nsb_velocity is not None):
+        raise ValueError("nsb_velocity must be given exactly when the layout includes the NSB command (residual mode)")
+    expected = 11 + 5 * env.k_nearest_vessels + 3 * env.k_nearest_obstacles + 2 * has_nsb
+    if expected != layout.size:
+        raise ValueError(f"observation has {expected} fields, layout has {layout.size}: layout built for other env settings?")
+    sigma_bd, sigma_dot_bd = sim.barycenter_reference(state.time) if reference is None else reference
+    if sim.backend == "numba":
+        return compiled_kernels().observation_kernel(
+            layout, env, sim.world.obstacles, state, sigma_bd, sigma_dot_bd, nsb_velocity
+        )
     bsz, n = state.eta.shape[:2]
     psi = state.eta[..., 2]
     c, s = np.cos(psi), np.sin(psi)
     positions = state.positions
     barycenter = positions.mean(axis=1)
-    sigma_bd, sigma_dot_bd = sim.barycenter_reference(state.time)
     slot = barycenter[:, None, :] + state.offsets - positions
     parts = [
         state.nu,
@@ -219,17 +249,9 @@ def build_observations(
             near[..., 0:2] = np.where(near[..., 2:3] > 0.0, near[..., 0:2], 0.0)
         parts.append(near.reshape(bsz, n, 3 * k_o))
 
-    has_nsb = "nsb_x" in layout.names
-    if has_nsb != (nsb_velocity is not None):
-        raise ValueError("nsb_velocity must be given exactly when the layout includes the NSB command (residual mode)")
     if nsb_velocity is not None:
         parts.append(_to_heading_frame(nsb_velocity, c, s))
-    values = np.concatenate(parts, axis=-1)
-    if values.shape[-1] != layout.size:
-        raise ValueError(
-            f"observation has {values.shape[-1]} fields, layout has {layout.size}: layout built for other env settings?"
-        )
-    return _clip_cast(values, layout)
+    return _clip_cast(np.concatenate(parts, axis=-1), layout)
 
 
 def build_state(layout: Layout, sim: FleetSimulation, state: FleetState) -> np.ndarray:

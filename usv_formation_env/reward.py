@@ -38,10 +38,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import FleetConfig
-from .metrics import barycenter_error, contact_pairs, control_effort, formation_error, vessel_clearance
-from .simulation import FleetState, StepRecord
+from .metrics import (
+    EpisodeTally,
+    barycenter_error,
+    clearance_shortfall,
+    contact_pairs,
+    control_effort,
+    formation_error,
+    update_tally,
+    vessel_clearance,
+)
+from .simulation import FleetState, StepRecord, compiled_kernels
 
-__all__ = ["REWARD_TERMS", "RewardOutput", "team_reward"]
+__all__ = ["REWARD_TERMS", "RewardOutput", "score_step", "team_reward"]
 
 REWARD_TERMS = ("formation_error", "barycenter_error", "clearance_violation", "collision", "control_effort")
 """Names of the reward terms, in the order they are summed."""
@@ -63,6 +72,7 @@ class RewardOutput:
         vessel_contact: vessel pairs in contact during the step, (B, n, n), i < j.
         obstacle_contact: vessel-obstacle contacts during the step, (B, n, O).
         control_effort: (B,).
+        contacts: contacts during the step, (B,) int.
     """
 
     reward: np.ndarray
@@ -75,11 +85,7 @@ class RewardOutput:
     vessel_contact: np.ndarray
     obstacle_contact: np.ndarray
     control_effort: np.ndarray
-
-    @property
-    def contacts(self) -> np.ndarray:
-        """Contacts during the step, (B,)."""
-        return self.vessel_contact.sum(axis=(1, 2)) + self.obstacle_contact.sum(axis=(1, 2))
+    contacts: np.ndarray
 
 
 def team_reward(config: FleetConfig, state: FleetState, record: StepRecord, sigma_bd: np.ndarray) -> RewardOutput:
@@ -97,11 +103,12 @@ def team_reward(config: FleetConfig, state: FleetState, record: StepRecord, sigm
     fe = formation_error(state.positions, state.offsets)
     be = barycenter_error(state.positions, sigma_bd)
     clearance = vessel_clearance(record.min_vessel_distance, record.min_obstacle_distance)
-    violation = np.mean(np.clip(safe_distance - clearance, 0.0, safe_distance) / safe_distance, axis=-1)
+    violation = np.mean(clearance_shortfall(clearance, safe_distance), axis=-1)
     vessel_contact, obstacle_contact = contact_pairs(
         record.min_vessel_distance, record.min_obstacle_distance, config.vessel.hull_radius
     )
-    contacts = (vessel_contact.sum(axis=(1, 2)) + obstacle_contact.sum(axis=(1, 2))).astype(float)
+    count = vessel_contact.sum(axis=(1, 2)) + obstacle_contact.sum(axis=(1, 2))
+    contacts = count.astype(float)
     effort = control_effort(record.tau_mean_square)
     terms = {
         "formation_error": -weights.formation_error * fe,
@@ -124,4 +131,27 @@ def team_reward(config: FleetConfig, state: FleetState, record: StepRecord, sigm
         vessel_contact=vessel_contact,
         obstacle_contact=obstacle_contact,
         control_effort=effort,
+        contacts=count,
     )
+
+
+def score_step(
+    config: FleetConfig,
+    state: FleetState,
+    record: StepRecord,
+    sigma_bd: np.ndarray,
+    tally: EpisodeTally,
+    backend: str = "numpy",
+) -> tuple[RewardOutput, EpisodeTally]:
+    """:func:`team_reward` of one step and the episode tally after it (:func:`~usv_formation_env.metrics.update_tally`).
+
+    ``backend="numba"`` runs the same elementwise terms compiled
+    (:func:`usv_formation_env.kernels.score_kernel`); the result agrees to round-off.
+    """
+    if backend == "numba":
+        return compiled_kernels().score_kernel(config, state, record, sigma_bd, tally)
+    out = team_reward(config, state, record, sigma_bd)
+    new_tally = update_tally(
+        tally, out.vessel_contact, out.obstacle_contact, out.clearance_m, config.guidance.safe_distance, out.control_effort
+    )
+    return out, new_tally

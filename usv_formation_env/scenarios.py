@@ -14,6 +14,12 @@ initial configuration; our choices (see the config defaults) are:
 
 ``paper2006_literal`` is the same mission with the paper's literal maneuvering gains
 (:func:`~usv_formation_env.config.paper_controller`); it shows why the defaults differ.
+
+Procedural scenarios draw a new world at every reset from the reset seed (their
+distributions are documented in :mod:`usv_formation_env.procedural`):
+``random_obstacles`` (a random field of points, segments and polygons with a free
+corridor), ``narrow_channel`` (two walls forming a channel narrower than the formation)
+and ``random_current`` (``paper2006`` under a current of random direction and magnitude).
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from .config import ConfigError, FleetConfig, SegmentObstacle, config_from_dict, obstacle_from_dict, paper_controller
+from .procedural import NarrowChannelSampler, RandomCurrentSampler, RandomObstaclesSampler
 
 if TYPE_CHECKING:
     import numpy as np
@@ -104,6 +111,29 @@ def _paper2006() -> FleetConfig:
 def _paper2006_literal() -> FleetConfig:
     """The case study with the paper's literal maneuvering gains (it spins and collides)."""
     return dataclasses.replace(_paper2006(), controller=paper_controller())
+
+
+@register_scenario("random_obstacles")
+def _random_obstacles() -> FleetConfig:
+    """The paper's fleet, path and current; obstacles drawn per episode by RandomObstaclesSampler."""
+    return FleetConfig()
+
+
+@register_scenario("narrow_channel")
+def _narrow_channel() -> FleetConfig:
+    """The paper's fleet, path and current; a channel drawn per episode by NarrowChannelSampler."""
+    return FleetConfig()
+
+
+@register_scenario("random_current")
+def _random_current() -> FleetConfig:
+    """``paper2006``; the current drawn per episode by RandomCurrentSampler."""
+    return _paper2006()
+
+
+register_world_sampler("random_obstacles")(RandomObstaclesSampler())
+register_world_sampler("narrow_channel")(NarrowChannelSampler())
+register_world_sampler("random_current")(RandomCurrentSampler())
 
 
 OVERRIDE_KEYS = ("n_vessels", "current", "formation", "path", "obstacles", "max_time", "safe_distance", "config")

@@ -23,7 +23,24 @@ from .guidance.tasks import assign_slots, quintic_path
 from .obstacles import closest_obstacle_points
 from .world import World
 
-__all__ = ["FleetSimulation", "FleetState", "StepRecord", "episode_seeds", "resolve_backend"]
+__all__ = ["FleetSimulation", "FleetState", "StepRecord", "compiled_kernels", "episode_seeds", "resolve_backend"]
+
+
+_KERNELS = None
+
+
+def compiled_kernels():
+    """The :mod:`usv_formation_env.kernels` module (imports numba on the first call only).
+
+    A module global rather than an import statement in each hot function: re-running an
+    import statement costs about a microsecond per call.
+    """
+    global _KERNELS
+    if _KERNELS is None:
+        from . import kernels
+
+        _KERNELS = kernels
+    return _KERNELS
 
 
 def resolve_backend(backend: str) -> str:
@@ -135,17 +152,30 @@ class FleetSimulation:
         self.batch_size = self.world.batch_size
         self.n_vessels = config.n_vessels
         self.backend = resolve_backend(config.simulation.backend)
-        self._coefficients = self.model.coefficients
-        self._gains = controller_gains(config.controller)
+        self._reference_table: tuple[np.ndarray, ...] | None = None
+        self._inverse_guidance_dt = 1.0 / config.simulation.guidance_dt
+        self._coefficients = np.array(self.model.coefficients, dtype=float)
+        self._gains = np.array(controller_gains(config.controller), dtype=float)
+        g = config.guidance
+        self._nsb_params = np.array(
+            [g.safe_distance, g.lambda_b, g.lambda_f, g.lambda_o, g.vessel_priority_factor,
+             g.priority_rule == "literal", g.activation == "set_based", g.projection == "augmented"],
+            dtype=float,
+        )  # fmt: skip
 
     # ----------------------------------------------------------------- reset
-    def sample_initial_poses(self, seeds: Sequence[int | None]) -> np.ndarray:
-        """Random initial poses, shape (B, n, 3): see :class:`~usv_formation_env.config.InitialConfig`."""
+    def sample_initial_poses(self, seeds: Sequence[int | None], episodes: Sequence[int] | None = None) -> np.ndarray:
+        """Random initial poses, shape (len(seeds), n, 3): see :class:`~usv_formation_env.config.InitialConfig`.
+
+        ``seeds[k]`` draws the poses of episode ``episodes[k]`` (default: episode k) round
+        that episode's path start.
+        """
         init = self.config.initial
-        eta = np.zeros((self.batch_size, self.n_vessels, 3))
-        for b, seed in enumerate(seeds):
+        episodes = range(len(seeds)) if episodes is None else episodes
+        eta = np.zeros((len(seeds), self.n_vessels, 3))
+        for b, (episode, seed) in enumerate(zip(episodes, seeds)):
             rng = np.random.default_rng(seed)
-            centre = self.world.path_start[b]
+            centre = self.world.path_start[episode]
             placed: list[np.ndarray] = []
             attempts = 0
             while len(placed) < self.n_vessels:
@@ -181,6 +211,45 @@ class FleetSimulation:
             assignment_time=time.copy(),
         )
         return self.assign_slots(state, np.ones(self.batch_size, dtype=bool), full_search=True)
+
+    def reset_episodes(
+        self, state: FleetState, episodes: Sequence[int], seeds: Sequence[int | None], eta: np.ndarray | None = None
+    ) -> FleetState:
+        """``state`` with the episodes at indices ``episodes`` restarted and the others unchanged.
+
+        Episode ``episodes[k]`` starts exactly as :meth:`reset` starts it: from the poses
+        drawn from ``seeds[k]``, or from ``eta[k]`` when ``eta`` (len(episodes), n, 3) is given.
+        """
+        index = np.asarray(episodes, dtype=np.int64)
+        if eta is None:
+            eta = self.sample_initial_poses(seeds, index)
+        fresh_eta = np.array(eta, dtype=float)
+        if fresh_eta.shape != (len(index), self.n_vessels, 3):
+            raise ValueError(f"eta has shape {fresh_eta.shape}, expected {(len(index), self.n_vessels, 3)}")
+        fresh_ctrl = initial_controller_state(fresh_eta)
+        ctrl = state.controller
+
+        def put(old: np.ndarray, new: np.ndarray | float) -> np.ndarray:
+            out = old.copy()
+            out[index] = new
+            return out
+
+        restarted = FleetState(
+            time=put(state.time, 0.0),
+            eta=put(state.eta, fresh_eta),
+            nu=put(state.nu, 0.0),
+            controller=ControllerState(
+                surge_integral=put(ctrl.surge_integral, fresh_ctrl.surge_integral),
+                yaw_integral=put(ctrl.yaw_integral, fresh_ctrl.yaw_integral),
+                course_command=put(ctrl.course_command, fresh_ctrl.course_command),
+            ),
+            offsets=put(state.offsets, 0.0),
+            formation_angle=put(state.formation_angle, self.world.path_angle[index]),
+            assignment_time=put(state.assignment_time, 0.0),
+        )
+        which = np.zeros(self.batch_size, dtype=bool)
+        which[index] = True
+        return self.assign_slots(restarted, which, full_search=True)
 
     # ---------------------------------------------------------- slot assignment
     def assign_slots(self, state: FleetState, which: np.ndarray, full_search: bool = False) -> FleetState:
@@ -219,28 +288,48 @@ class FleetSimulation:
 
     # -------------------------------------------------------------- guidance
     def barycenter_reference(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """sigma_b,d and its rate at ``time`` (B,), each (B, 2)."""
+        """sigma_b,d and its rate at ``time`` (B,), each (B, 2).
+
+        When every episode follows the same path, the values at the mission's step times
+        (0, dt, dt + dt, ... as the steps accumulate them) come from a table of the same
+        :func:`~usv_formation_env.guidance.tasks.quintic_path` values (a test holds them
+        bit for bit equal); other times are computed.
+        """
+        if self._reference_table is None:
+            self._reference_table = self._build_reference_table()
+        if self._reference_table:
+            times, sigma, rate = self._reference_table
+            index = (time * self._inverse_guidance_dt + 0.5).astype(np.intp)
+            if index.max(initial=0) < len(times) and (times[index] == time).all():
+                return sigma[index], rate[index]
         return quintic_path(time, self.world.path_start, self.world.path_goal, self.world.path_duration)
 
-    def guidance(self, state: FleetState) -> GuidanceOutput:
-        """The NSB velocity command for the current state."""
-        sigma_bd, sigma_dot_bd = self.barycenter_reference(state.time)
+    def _build_reference_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | tuple[()]:
+        world = self.world
+        if not all(np.all(x == x[:1]) for x in (world.path_start, world.path_goal, world.path_duration)):
+            return ()
+        step, times = self.config.simulation.guidance_dt, [0.0]
+        for _ in range(self.config.simulation.guidance_steps + 1):
+            times.append(times[-1] + step)  # as FleetSimulation.step advances the time
+        t = np.array(times)
+        k = len(t)
+        rep = lambda x: np.repeat(x[:1], k, axis=0)  # noqa: E731
+        sigma, rate = quintic_path(t, rep(world.path_start), rep(world.path_goal), rep(world.path_duration))
+        return t, sigma, rate
+
+    def guidance(self, state: FleetState, reference: tuple[np.ndarray, np.ndarray] | None = None) -> GuidanceOutput:
+        """The NSB velocity command for the current state (``reference``: its :meth:`barycenter_reference`, if known)."""
+        sigma_bd, sigma_dot_bd = self.barycenter_reference(state.time) if reference is None else reference
         if self.backend == "numba":
             return self._guidance_numba(state, sigma_bd, sigma_dot_bd)
         return nsb_velocity(self.config.guidance, state.positions, state.offsets, sigma_bd, sigma_dot_bd, self.world.obstacles)
 
     def _guidance_numba(self, state: FleetState, sigma_bd: np.ndarray, sigma_dot_bd: np.ndarray) -> GuidanceOutput:
-        from .kernels import nsb_kernel
-
-        g = self.config.guidance
-        params = (
-            g.safe_distance, g.lambda_b, g.lambda_f, g.lambda_o, g.vessel_priority_factor,
-            g.priority_rule == "literal", g.activation == "set_based", g.projection == "augmented",
-        )  # fmt: skip
+        nsb_kernel = compiled_kernels().nsb_kernel
         obstacles = self.world.obstacles
-        levels = min(g.max_obstacle_tasks, obstacles.num_obstacles + self.n_vessels)
+        levels = min(self.config.guidance.max_obstacle_tasks, obstacles.num_obstacles + self.n_vessels)
         out = nsb_kernel(
-            params, levels, np.ascontiguousarray(state.positions), np.ascontiguousarray(state.offsets), sigma_bd, sigma_dot_bd,
+            self._nsb_params, levels, np.ascontiguousarray(state.positions), np.ascontiguousarray(state.offsets), sigma_bd, sigma_dot_bd,
             np.ascontiguousarray(obstacles.segments), np.ascontiguousarray(obstacles.orientation), np.ascontiguousarray(obstacles.valid),
         )  # fmt: skip
         velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error = out
@@ -281,8 +370,7 @@ class FleetSimulation:
         return new_state, record
 
     def _advance_numba(self, state: FleetState, command: np.ndarray, thrust: bool):
-        from .kernels import advance_kernel
-
+        advance_kernel = compiled_kernels().advance_kernel
         sim = self.config.simulation
         eta, nu = np.array(state.eta, order="C"), np.array(state.nu, order="C")
         ctrl = state.controller
@@ -298,7 +386,10 @@ class FleetSimulation:
         )  # fmt: skip
         if not thrust:
             ctrl = ControllerState(surge_integral=surge, yaw_integral=yaw, course_command=course)
-        new_state = replace(state, time=state.time + sim.guidance_dt, eta=eta, nu=nu, controller=ctrl)
+        new_state = FleetState(
+            time=state.time + sim.guidance_dt, eta=eta, nu=nu, controller=ctrl, offsets=state.offsets,
+            formation_angle=state.formation_angle, assignment_time=state.assignment_time,
+        )  # fmt: skip
         return new_state, tau_sq, min_ves, min_obs
 
     def _advance_numpy(self, state: FleetState, command: np.ndarray, thrust: bool):

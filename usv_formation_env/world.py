@@ -84,3 +84,27 @@ class World:
             template=cat("template"),
             rotate_formation=worlds[0].rotate_formation,
         )
+
+    def replace_episodes(self, episodes: Sequence[int], worlds: Sequence[World]) -> World:
+        """This batch with episode ``episodes[k]`` replaced by ``worlds[k]`` (a world of batch one).
+
+        The obstacle field is padded to the larger obstacle and segment counts of the two,
+        so it never shrinks (padding slots are invalid and infinitely far away).
+        """
+        if len(episodes) != len(worlds):
+            raise ValueError(f"got {len(worlds)} worlds for {len(episodes)} episodes")
+        both = World.stack([self, *worlds])
+        take = np.arange(self.batch_size)
+        take[np.asarray(episodes, dtype=np.int64)] = self.batch_size + np.arange(len(worlds))
+        obstacles = both.obstacles
+        return World(
+            current=both.current[take],
+            obstacles=ObstacleField(
+                segments=obstacles.segments[take], valid=obstacles.valid[take], orientation=obstacles.orientation[take]
+            ),
+            path_start=both.path_start[take],
+            path_goal=both.path_goal[take],
+            path_duration=both.path_duration[take],
+            template=both.template[take],
+            rotate_formation=both.rotate_formation,
+        )

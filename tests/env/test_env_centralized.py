@@ -28,8 +28,9 @@ def test_gymnasium_check_env(mode):
 
 
 def test_stable_baselines3_check_env():
-    sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
-    sb3_env_checker.check_env(gymnasium.make(CENTRALIZED_ENV_ID).unwrapped, warn=True)
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    sb3_check_env(gymnasium.make(CENTRALIZED_ENV_ID).unwrapped, warn=True)
 
 
 def test_joint_observation_action_and_reward_match_the_parallel_env():

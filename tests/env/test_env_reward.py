@@ -25,8 +25,10 @@ def test_env_reward_is_team_reward_of_state_and_record(mode):
         obs, rewards, _, _, infos = env.step(policy(obs))
         state, record = env.fleet_state, env.last_step_record
         out = team_reward(env.config, state, record, env.simulation.barycenter_reference(state.time)[0])
-        assert rewards["usv_0"] == float(out.reward[0])
-        assert infos["usv_0"]["reward_terms"] == {k: float(out.terms[k][0]) for k in REWARD_TERMS}
+        # The compiled backend scores with the same elementwise terms: equal to round-off.
+        assert rewards["usv_0"] == pytest.approx(float(out.reward[0]), rel=1e-12, abs=1e-12)
+        terms = infos["usv_0"]["reward_terms"]
+        assert terms == pytest.approx({k: float(out.terms[k][0]) for k in REWARD_TERMS}, rel=1e-12, abs=1e-12)
         assert infos["usv_0"]["cost"] == float(out.cost[0])
 
 
@@ -40,7 +42,7 @@ def test_env_step_equals_core_step_with_the_decoded_command():
     _, rewards, *_ = env.step({a: action[i] for i, a in enumerate(env.possible_agents)})
     assert np.array_equal(env.fleet_state.eta, state.eta)
     expected = team_reward(env.config, state, record, sim.barycenter_reference(state.time)[0])
-    assert rewards["usv_0"] == float(expected.reward[0])
+    assert rewards["usv_0"] == pytest.approx(float(expected.reward[0]), rel=1e-12, abs=1e-12)
 
 
 def _record(n, vessel_distance, obstacle_distance, tau=(0.0, 0.0)):

@@ -6,7 +6,10 @@
 - :func:`aec_env`: the same env through PettingZoo's ``parallel_to_aec``.
 - :class:`CentralizedEnv`: a single-agent Gymnasium env with the joint observation and
   the joint action, registered as ``usv_formation_env/Centralized-v0`` when this
-  package is imported.
+  package is imported; ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``
+  gives :class:`~usv_formation_env.env.vector.CentralizedVectorEnv`, B fleets in one batch.
+- :func:`make_vec_env`: the stable-baselines3 ``VecEnv`` with one slot per (episode,
+  vessel) (:mod:`usv_formation_env.env.sb3`, needs stable-baselines3).
 """
 
 from __future__ import annotations
@@ -20,7 +23,16 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
 from .centralized import CENTRALIZED_ENV_ID, CentralizedEnv
 from .parallel import ENV_NAME, UsvFormationEnv, parallel_env, resolve_config
 
-__all__ = ["CENTRALIZED_ENV_ID", "ENV_NAME", "CentralizedEnv", "UsvFormationEnv", "aec_env", "parallel_env", "resolve_config"]
+__all__ = [
+    "CENTRALIZED_ENV_ID",
+    "ENV_NAME",
+    "CentralizedEnv",
+    "UsvFormationEnv",
+    "aec_env",
+    "make_vec_env",
+    "parallel_env",
+    "resolve_config",
+]
 
 
 def aec_env(**kwargs):
@@ -30,5 +42,16 @@ def aec_env(**kwargs):
     return parallel_to_aec(parallel_env(**kwargs))
 
 
+def make_vec_env(*args, **kwargs):
+    """The stable-baselines3 ``VecEnv`` of the batched env (needs stable-baselines3); see :mod:`usv_formation_env.env.sb3`."""
+    from .sb3 import make_vec_env as _make_vec_env
+
+    return _make_vec_env(*args, **kwargs)
+
+
 if CENTRALIZED_ENV_ID not in gymnasium.registry:
-    gymnasium.register(id=CENTRALIZED_ENV_ID, entry_point="usv_formation_env.env.centralized:CentralizedEnv")
+    gymnasium.register(
+        id=CENTRALIZED_ENV_ID,
+        entry_point="usv_formation_env.env.centralized:CentralizedEnv",
+        vector_entry_point="usv_formation_env.env.vector:CentralizedVectorEnv",
+    )

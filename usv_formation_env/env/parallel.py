@@ -150,54 +150,26 @@ seed draws the next episode seed from the generator seeded by the last seed.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable, Mapping
-from dataclasses import replace
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from ..actions import action_to_thrust, action_to_velocity, residual_to_velocity, velocity_to_action
-from ..config import ConfigError, FleetConfig, config_from_dict
-from ..geometry import unit_or_default
+from ..batched import METRICS, BatchedFleetEnv, WorldSampler, env_config_and_sampler, resolve_config
+from ..config import FleetConfig
 from ..guidance.nsb import GuidanceOutput
-from ..metrics import EpisodeTally, barycenter_error, formation_error, update_tally, vessel_clearance
-from ..observation import Layout, build_observations, build_state, observation_layout, state_layout
-from ..obstacles import closest_obstacle_points
-from ..reward import REWARD_TERMS, RewardOutput, team_reward
-from ..scenarios import make_config, world_sampler_for
+from ..observation import Layout
+from ..reward import REWARD_TERMS
 from ..simulation import FleetSimulation, FleetState, StepRecord
-from ..world import World
 
 __all__ = ["ENV_NAME", "RENDER_MODES", "UsvFormationEnv", "WorldSampler", "parallel_env", "resolve_config"]
 
 ENV_NAME = "usv_formation_v0"
 RENDER_MODES = ("human", "rgb_array")
 RESET_OPTIONS = ("eta",)
-WorldSampler = Callable[[FleetConfig, np.random.Generator], World]
-_SEED_BOUND = 2**31 - 1
-
-
-def resolve_config(
-    scenario: str | None = None, config: FleetConfig | Mapping[str, Any] | None = None, **overrides: Any
-) -> FleetConfig:
-    """The mission config of ``parallel_env``'s arguments (see the module docstring)."""
-    if isinstance(config, FleetConfig):
-        if scenario is not None or overrides:
-            raise ConfigError(
-                "pass either config=FleetConfig(...) or a scenario name with overrides, not both; "
-                "to modify a config use make_config(scenario, **overrides) or dataclasses.replace"
-            )
-        return config
-    if scenario is not None and not isinstance(scenario, str):
-        raise ConfigError(f"scenario={scenario!r} must be a scenario name (a str)")
-    cfg = make_config("paper2006" if scenario is None else scenario, **overrides)
-    if config is None:
-        return cfg
-    if not isinstance(config, Mapping):
-        raise ConfigError(f"config={config!r} must be a FleetConfig, a nested mapping of config fields, or None")
-    return config_from_dict(config, base=cfg)
+_INT_METRICS = frozenset({"clearance_violations", "contacts", "collisions"})
 
 
 def parallel_env(
@@ -209,12 +181,8 @@ def parallel_env(
     **overrides: Any,
 ) -> UsvFormationEnv:
     """The PettingZoo parallel env ``usv_formation_v0`` (arguments: see the module docstring)."""
-    cfg = resolve_config(scenario, config, **overrides)
-    if action_mode is not None:
-        cfg = replace(cfg, env=replace(cfg.env, action_mode=action_mode))
-    if world_sampler is None and scenario is not None and not isinstance(config, FleetConfig):
-        world_sampler = world_sampler_for(scenario)
-    return UsvFormationEnv(cfg, render_mode=render_mode, world_sampler=world_sampler)
+    cfg, sampler = env_config_and_sampler(scenario, action_mode, config, world_sampler, overrides)
+    return UsvFormationEnv(cfg, render_mode=render_mode, world_sampler=sampler)
 
 
 def _as_seed(seed: Any) -> int | None:
@@ -225,8 +193,22 @@ def _as_seed(seed: Any) -> int | None:
     return int(seed)
 
 
+def _episode_info(infos: Mapping[str, Any]) -> dict[str, Any]:
+    """Episode 0 of the batched env's infos as plain Python numbers."""
+    metrics = {}
+    for name in METRICS:
+        value = infos["metrics"][name][0]
+        metrics[name] = bool(value) if name == "success" else int(value) if name in _INT_METRICS else float(value)
+    terms = {name: float(infos["reward_terms"][name][0]) for name in REWARD_TERMS}
+    return {"reward_terms": terms, "cost": float(infos["cost"][0]), "metrics": metrics}
+
+
 class UsvFormationEnv(ParallelEnv):
     """The ``usv_formation_v0`` parallel env; build it with :func:`parallel_env`.
+
+    The batch of one of :class:`~usv_formation_env.batched.BatchedFleetEnv` (without
+    automatic reset), which holds the simulation, the observations, the reward and the
+    episode bookkeeping; this class adds the agent dicts and rendering.
 
     Args:
         config: the mission (``config.env`` holds the env settings).
@@ -247,19 +229,17 @@ class UsvFormationEnv(ParallelEnv):
             raise TypeError(f"config must be a FleetConfig, got {type(config).__name__}; build one with make_config()")
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode={render_mode!r} is invalid: must be None or one of {list(RENDER_MODES)}")
-        if world_sampler is not None and not callable(world_sampler):
-            raise TypeError(f"world_sampler={world_sampler!r} must be callable as f(config, rng) -> World, or None")
+        self.batch = BatchedFleetEnv(config, num_envs=1, world_sampler=world_sampler, autoreset=False)
         self.config = config
         self.render_mode = render_mode
         self.metadata = {**type(self).metadata, "render_fps": config.env.render_fps}
         self.action_mode = config.env.action_mode
-        self._world_sampler = world_sampler
         n = config.n_vessels
         self.possible_agents = [f"usv_{i}" for i in range(n)]
         self._agent_index = {agent: i for i, agent in enumerate(self.possible_agents)}
         self.agents: list[str] = []
-        self.observation_layout: Layout = observation_layout(config.env, include_nsb=self.action_mode == "residual")
-        self.state_layout: Layout = state_layout(config)
+        self.observation_layout: Layout = self.batch.observation_layout
+        self.state_layout: Layout = self.batch.state_layout
         low, high = self.observation_layout.low.astype(np.float32), self.observation_layout.high.astype(np.float32)
         # One space object per agent: seeding one agent's space must not reseed another's.
         self._observation_spaces = {a: spaces.Box(low, high, dtype=np.float32) for a in self.possible_agents}
@@ -267,18 +247,11 @@ class UsvFormationEnv(ParallelEnv):
         self.state_space = spaces.Box(
             self.state_layout.low.astype(np.float32), self.state_layout.high.astype(np.float32), dtype=np.float32
         )
-        self._simulation = FleetSimulation(config, batch_size=1)
-        self._fleet_state: FleetState | None = None
-        self._last_record: StepRecord | None = None
-        self._nsb_cache: tuple[FleetState, GuidanceOutput] | None = None
-        self._rng: np.random.Generator | None = None
-        self._tally: EpisodeTally | None = None
-        self._steps = 0
-        self._return = 0.0
+        self._action_shape = (2,)
         self._barycenter_trail: list[np.ndarray] = []
         self._renderer: Any = None
         self._window: Any = None
-        self.episode_seed: int | None = None
+        self._reset_done = False
 
     # ------------------------------------------------------------ spaces
     def _check_agent(self, agent: Any) -> None:
@@ -299,61 +272,44 @@ class UsvFormationEnv(ParallelEnv):
     @property
     def simulation(self) -> FleetSimulation:
         """The simulation core of the current episode (its world may change at reset with a sampler)."""
-        return self._simulation
+        return self.batch.simulation
 
     @property
     def fleet_state(self) -> FleetState:
         """The current simulation state (batch of one). Privileged: for NSB and analysis."""
-        if self._fleet_state is None:
-            raise RuntimeError("the env has not been reset yet: call reset(seed=...) first")
-        return self._fleet_state
+        return self.batch.fleet_state
 
     @property
     def last_step_record(self) -> StepRecord | None:
         """What happened inside the last step (forces, closest distances), None right after reset."""
-        return self._last_record
+        return self.batch.last_step_record
+
+    @property
+    def episode_seed(self) -> int | None:
+        """Seed of the current episode (None before the first reset)."""
+        return int(self.batch.episode_seeds[0]) if self._reset_done else None
 
     def nsb_guidance(self) -> GuidanceOutput:
         """NSB guidance of the current state (``simulation.guidance(fleet_state)``, cached per state)."""
-        state = self.fleet_state
-        if self._nsb_cache is None or self._nsb_cache[0] is not state:
-            self._nsb_cache = (state, self._simulation.guidance(state))
-        return self._nsb_cache[1]
+        return self.batch.nsb_guidance()
 
     def nsb_action(self) -> np.ndarray:
         """The velocity actions of the NSB baseline for the current state, float32 (n, 2)."""
-        return velocity_to_action(self.nsb_guidance().velocity[0], self.config.env.velocity_scale)
+        return self.batch.nsb_action()[0]
 
     # ------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
         seed = _as_seed(seed)
         eta = self._reset_options(options)
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-            episode_seed = seed
-        else:
-            if self._rng is None:
-                self._rng = np.random.default_rng()
-            episode_seed = int(self._rng.integers(_SEED_BOUND))
-        if self._world_sampler is not None:
-            world_rng = np.random.default_rng(np.random.SeedSequence(episode_seed, spawn_key=(1,)))
-            world = self._world_sampler(self.config, world_rng)
-            if not isinstance(world, World) or world.batch_size != 1:
-                raise TypeError(f"world_sampler must return a World of batch size 1, got {world!r}")
-            self._simulation = FleetSimulation(self.config, world=world)
-        self._fleet_state = self._simulation.reset(seed=episode_seed, eta=None if eta is None else eta[None])
-        self.episode_seed = episode_seed
-        self._nsb_cache = None
-        self._last_record = None
-        self._tally = EpisodeTally.empty(1, self.config.n_vessels, self._simulation.world.obstacles.num_obstacles)
-        self._steps = 0
-        self._return = 0.0
-        self._barycenter_trail = [self._fleet_state.positions[0].mean(axis=0)]
+        obs = self.batch.reset(seed=seed, eta=None if eta is None else eta[None])
+        self._reset_done = True
         self.agents = self.possible_agents[:]
-        observations = self._observations()
-        metrics = self._initial_metrics()
+        if self.render_mode is not None:
+            self._barycenter_trail = [self.fleet_state.positions[0].mean(axis=0)]
+        observations = dict(zip(self.possible_agents, obs[0]))
+        info = _episode_info(self.batch.reset_infos)
         infos = {
-            a: {"reward_terms": dict.fromkeys(REWARD_TERMS, 0.0), "cost": 0.0, "metrics": dict(metrics)} for a in self.agents
+            a: {"reward_terms": dict(info["reward_terms"]), "cost": 0.0, "metrics": dict(info["metrics"])} for a in self.agents
         }
         if self.render_mode == "human":
             self._render_human()
@@ -383,12 +339,24 @@ class UsvFormationEnv(ParallelEnv):
 
     # ------------------------------------------------------------ step
     def _validate_actions(self, actions: Any) -> np.ndarray:
-        if self._fleet_state is None:
+        if not self._reset_done:
             raise RuntimeError("step() called before reset(): call reset(seed=...) first")
         if not self.agents:
             raise RuntimeError("the episode is over (all agents are terminated or truncated): call reset() to start a new one")
         if not isinstance(actions, Mapping):
             raise ValueError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
+        # Fast path: exactly the live agents, each a float32 array of shape (2,) in the box.
+        if len(actions) == len(self.agents):
+            try:
+                values = [actions[a] for a in self.agents]
+            except KeyError:
+                values = None
+            if values is not None and all(
+                type(v) is np.ndarray and v.dtype == np.float32 and v.shape == self._action_shape for v in values
+            ):
+                out = np.array(values)[None]
+                if ((out >= np.float32(-1.0)) & (out <= np.float32(1.0))).all():
+                    return out
         unknown = sorted((a for a in actions if a not in self.agents), key=str)
         if unknown:
             raise ValueError(f"actions for unknown or finished agent(s) {unknown}; live agents are {self.agents}")
@@ -422,109 +390,28 @@ class UsvFormationEnv(ParallelEnv):
             )
         return value
 
-    def _decode(self, action: np.ndarray) -> tuple[np.ndarray, bool]:
-        env = self.config.env
-        if self.action_mode == "velocity":
-            return action_to_velocity(action, env.velocity_scale), False
-        if self.action_mode == "residual":
-            nsb = self.nsb_action()[None]
-            return residual_to_velocity(nsb, action, env.velocity_scale, env.residual_scale), False
-        return action_to_thrust(action, env.thrust_surge_limit, env.thrust_yaw_limit), True
-
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         action = self._validate_actions(actions)
-        command, thrust = self._decode(action)
-        sim = self._simulation
-        if thrust:
-            state, record = sim.step_thrust(self._fleet_state, command)
-        else:
-            state, record = sim.step(self._fleet_state, command)
-        sigma_bd, _ = sim.barycenter_reference(state.time)
-        out = team_reward(self.config, state, record, sigma_bd)
-        self._tally = update_tally(
-            self._tally,
-            out.vessel_contact,
-            out.obstacle_contact,
-            out.clearance_m,
-            self.config.guidance.safe_distance,
-            out.control_effort,
-        )
-        self._fleet_state = state
-        self._last_record = record
-        self._steps += 1
-        reward = float(out.reward[0])
-        self._return += reward
-        self._barycenter_trail.append(state.positions[0].mean(axis=0))
-
-        truncated = self._steps >= self.config.simulation.guidance_steps
-        terminated = self.config.env.collision_handling == "terminate" and bool(out.contacts[0] > 0)
+        obs, reward, terminated, truncated, batch_infos = self.batch.step_checked(action)
         live = self.agents
-        observations = self._observations()
-        metrics = self._step_metrics(out)
-        terms = {name: float(out.terms[name][0]) for name in REWARD_TERMS}
-        cost = float(out.cost[0])
-        rewards = dict.fromkeys(live, reward)
-        terminations = dict.fromkeys(live, terminated)
-        truncations = dict.fromkeys(live, truncated)
+        info = _episode_info(batch_infos)
+        observations = dict(zip(self.possible_agents, obs[0]))
+        rewards = dict.fromkeys(live, float(reward[0]))
+        terminations = dict.fromkeys(live, bool(terminated[0]))
+        truncations = dict.fromkeys(live, bool(truncated[0]))
+        terms, cost, metrics = info["reward_terms"], info["cost"], info["metrics"]
         infos = {a: {"reward_terms": dict(terms), "cost": cost, "metrics": dict(metrics)} for a in live}
-        if terminated or truncated:
+        if terminated[0] or truncated[0]:
             self.agents = []
-        if self.render_mode == "human":
-            self._render_human()
+        if self.render_mode is not None:
+            self._barycenter_trail.append(self.fleet_state.positions[0].mean(axis=0))
+            if self.render_mode == "human":
+                self._render_human()
         return observations, rewards, terminations, truncations, infos
-
-    # ------------------------------------------------------------ observations and metrics
-    def _observations(self) -> dict[str, np.ndarray]:
-        nsb = None
-        if self.action_mode == "residual":
-            nsb = action_to_velocity(self.nsb_action(), self.config.env.velocity_scale)[None]
-        obs = build_observations(self.observation_layout, self.config.env, self._simulation, self._fleet_state, nsb)[0]
-        return {agent: obs[self._agent_index[agent]] for agent in self.possible_agents}
-
-    def _initial_metrics(self) -> dict[str, Any]:
-        state = self._fleet_state
-        sigma_bd, _ = self._simulation.barycenter_reference(state.time)
-        pos = state.positions
-        _, ves = unit_or_default(pos[:, :, None, :] - pos[:, None, :, :])
-        ves = np.where(np.eye(self.config.n_vessels, dtype=bool), np.inf, ves)
-        obs = closest_obstacle_points(self._simulation.world.obstacles, pos)[1]
-        clearance = float(vessel_clearance(ves, obs).min())
-        fe = float(formation_error(pos, state.offsets)[0])
-        be = float(barycenter_error(pos, sigma_bd)[0])
-        return self._metrics_dict(fe, be, clearance, contacts=0, effort=0.0)
-
-    def _step_metrics(self, out: RewardOutput) -> dict[str, Any]:
-        return self._metrics_dict(
-            float(out.formation_error_m[0]),
-            float(out.barycenter_error_m[0]),
-            float(out.clearance_m[0].min()),
-            contacts=int(out.contacts[0]),
-            effort=float(out.control_effort[0]),
-        )
-
-    def _metrics_dict(self, fe: float, be: float, clearance: float, contacts: int, effort: float) -> dict[str, Any]:
-        tally = self._tally
-        episode_min = float(tally.min_clearance_m[0]) if tally.steps[0] else clearance
-        collisions = int(tally.collisions[0])
-        thresholds = self.config.reward
-        return {
-            "time_s": float(self._fleet_state.time[0]),
-            "formation_error_m": fe,
-            "barycenter_error_m": be,
-            "min_clearance_m": clearance,
-            "episode_min_clearance_m": episode_min,
-            "clearance_violations": int(tally.clearance_violations[0]),
-            "contacts": contacts,
-            "collisions": collisions,
-            "control_effort": effort,
-            "mean_control_effort": float(tally.mean_control_effort[0]),
-            "return": self._return,
-            "success": collisions == 0 and fe < thresholds.success_formation_error and be < thresholds.success_barycenter_error,
-        }
 
     def state(self) -> np.ndarray:
         """The global state vector, float32 (see the module docstring and ``state_layout``)."""
-        return build_state(self.state_layout, self._simulation, self.fleet_state)[0]
+        return self.batch.state()[0]
 
     # ------------------------------------------------------------ rendering
     def render(self) -> np.ndarray | None:
@@ -543,7 +430,7 @@ class UsvFormationEnv(ParallelEnv):
             env = self.config.env
             self._renderer = FrameRenderer(self.config, width=env.render_width, height=env.render_height)
         return self._renderer.draw(
-            self._simulation, self.fleet_state, self.nsb_guidance(), np.asarray(self._barycenter_trail), self.episode_seed
+            self.simulation, self.fleet_state, self.nsb_guidance(), np.asarray(self._barycenter_trail), self.episode_seed
         )
 
     def _render_human(self) -> None:

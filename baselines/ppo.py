@@ -1,0 +1,134 @@
+"""A trained stable-baselines3 PPO model (from ``train/ppo.py``) as a policy of the ``usv_formation_v0`` env.
+
+A run directory of ``train/ppo.py`` (or a shipped copy of one) holds
+
+- ``final_model.zip``: the SB3 PPO model (one policy shared by every vessel);
+- ``final_vecnormalize.pkl``: the SB3 ``VecNormalize`` statistics the model was
+  trained with (absent when the run did not normalise observations);
+- ``args.json``: the training arguments (action mode, scenario, ...).
+
+:class:`PPOPolicy` applies the saved observation normalisation and acts
+deterministically (the mean of the Gaussian, clipped to the action box), so the same
+seeds always give the same episodes. torch and stable-baselines3 are imported when a
+model is loaded, not when this module is.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .base import Policy
+
+__all__ = ["MODEL_FILE", "NORMALIZE_FILE", "PPOPolicy", "SavedPPO", "resolve_model_path"]
+
+MODEL_FILE = "final_model.zip"
+NORMALIZE_FILE = "final_vecnormalize.pkl"
+ARGS_FILE = "args.json"
+
+
+def resolve_model_path(path: str | Path) -> tuple[Path, Path | None, dict[str, Any]]:
+    """The model zip, its normalisation file (or None) and its training arguments for ``path``.
+
+    ``path`` is a run directory (its ``final_model.zip`` is used) or a model ``.zip``; a
+    checkpoint ``ckpt_<steps>_steps.zip`` pairs with ``vecnormalize_<steps>_steps.pkl``
+    beside it, any other zip with ``final_vecnormalize.pkl`` beside it.
+    """
+    path = Path(path)
+    if path.is_dir():
+        model = path / MODEL_FILE
+    elif path.suffix == ".zip":
+        model = path
+    else:
+        model = path.with_suffix(".zip")
+    if not model.is_file():
+        raise FileNotFoundError(f"no PPO model at {model}: pass a run directory of train/ppo.py or a model .zip")
+    stem = model.stem
+    if stem.startswith("ckpt_"):
+        normalize = model.with_name("ckpt_vecnormalize_" + stem.removeprefix("ckpt_") + ".pkl")
+    else:
+        normalize = model.with_name(NORMALIZE_FILE)
+    args: dict[str, Any] = {}
+    for candidate in (model.parent / ARGS_FILE, model.parent.parent / ARGS_FILE):
+        if candidate.is_file():
+            args = json.loads(candidate.read_text())
+            break
+    return model, normalize if normalize.is_file() else None, args
+
+
+class SavedPPO:
+    """A loaded PPO model with its normalisation: ``act(observations) -> actions`` on arrays.
+
+    Args:
+        path: see :func:`resolve_model_path`.
+        device: torch device for inference (default "cpu").
+    """
+
+    def __init__(self, path: str | Path, device: str = "cpu") -> None:
+        try:
+            from stable_baselines3 import PPO
+        except ImportError as exc:
+            raise ImportError(
+                'loading a PPO policy needs torch and stable-baselines3: pip install -c constraints.txt -e ".[train]"'
+            ) from exc
+        self.model_path, self.normalize_path, self.train_args = resolve_model_path(path)
+        self.model = PPO.load(self.model_path, device=device)
+        self.normalizer = None
+        if self.normalize_path is not None:
+            with open(self.normalize_path, "rb") as f:
+                self.normalizer = pickle.load(f)  # SB3 VecNormalize without its venv
+        self.action_mode: str | None = self.train_args.get("action_mode")
+        self.obs_dim = int(self.model.observation_space.shape[0])
+
+    def normalize(self, observations: np.ndarray) -> np.ndarray:
+        """The observations as the network saw them in training (float32)."""
+        obs = np.asarray(observations, dtype=np.float32)
+        if self.normalizer is None or not self.normalizer.norm_obs:
+            return obs
+        return self.normalizer.normalize_obs(obs).astype(np.float32)
+
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        """Deterministic actions, float32 in [-1, 1], shape (..., 2), of observations (..., obs_dim)."""
+        obs = np.asarray(observations, dtype=np.float32)
+        if obs.shape[-1] != self.obs_dim:
+            raise ValueError(
+                f"observations have {obs.shape[-1]} fields, the model was trained on {self.obs_dim} "
+                f"(action mode {self.action_mode!r}): evaluate it in the env settings it was trained in"
+            )
+        flat = self.normalize(obs.reshape(-1, self.obs_dim))
+        actions, _ = self.model.predict(flat, deterministic=True)
+        actions = np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
+        return actions.reshape(*obs.shape[:-1], -1)
+
+
+class PPOPolicy(Policy):
+    """A trained PPO model as a policy: ``policy(observations) -> {agent: action}``.
+
+    Every vessel runs the same network on its own observation (parameter sharing, as
+    in training). The env must be in the action mode the model was trained in.
+
+    Args:
+        env: a ``usv_formation_v0`` env or a wrapper of one.
+        path: a run directory of ``train/ppo.py`` or a model zip (see :func:`resolve_model_path`),
+            or an already loaded :class:`SavedPPO`.
+    """
+
+    def __init__(self, env: Any, path: str | Path | SavedPPO) -> None:
+        super().__init__(env)
+        self.saved = path if isinstance(path, SavedPPO) else SavedPPO(path)
+        mode = self.saved.action_mode
+        if mode is not None and mode != self.env.action_mode:
+            raise ValueError(
+                f"the PPO model at {self.saved.model_path} was trained in action mode {mode!r}, "
+                f"the env is in {self.env.action_mode!r}: create the env with action_mode={mode!r}"
+            )
+
+    def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        agents = self._check_observations(observations)
+        actions = self.saved.act(np.stack([observations[a] for a in agents]))
+        return {a: actions[k] for k, a in enumerate(agents)}

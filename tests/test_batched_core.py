@@ -1,0 +1,72 @@
+"""Core pieces of the batched env: restarting some episodes, replacing their worlds, the reference table."""
+
+import json
+
+import numpy as np
+
+import usv_formation_env as usv
+from usv_formation_env.cli import main
+from usv_formation_env.config import PointObstacle
+from usv_formation_env.guidance.tasks import quintic_path
+from usv_formation_env.metrics import EpisodeTally
+from usv_formation_env.simulation import FleetSimulation
+from usv_formation_env.world import World
+
+
+def test_reset_episodes_starts_them_exactly_as_reset():
+    sim = FleetSimulation(usv.make_config("paper2006"), batch_size=3)
+    state = sim.reset([1, 2, 3])
+    for _ in range(25):  # past a slot re-assignment
+        state, _ = sim.step(state, sim.guidance(state).velocity)
+    restarted = sim.reset_episodes(state, [0, 2], [7, 8])
+    fresh = sim.reset([7, 2, 8])
+    for name in ("time", "eta", "nu", "offsets", "formation_angle", "assignment_time"):
+        assert np.array_equal(getattr(restarted, name)[[0, 2]], getattr(fresh, name)[[0, 2]]), name
+        assert np.array_equal(getattr(restarted, name)[1], getattr(state, name)[1]), name
+    assert np.array_equal(restarted.controller.course_command[[0, 2]], fresh.controller.course_command[[0, 2]])
+
+
+def test_replace_episodes_pads_the_obstacle_field():
+    config = usv.make_config("paper2006")
+    world = World.from_config(config, 3)
+    more = World.from_config(usv.make_config("paper2006", obstacles=[*config.obstacles, PointObstacle(position=(50.0, 5.0))]))
+    none = World.from_config(usv.make_config("paper2006", obstacles=[]))
+    out = world.replace_episodes([1], [more]).replace_episodes([2], [none])
+    assert out.obstacles.num_obstacles == 3
+    assert out.obstacles.valid.tolist() == [[True, True, False], [True, True, True], [False, False, False]]
+    assert np.array_equal(out.obstacles.segments[1], more.obstacles.segments[0])
+    tally = EpisodeTally.empty(3, 8, 2).restart(np.array([1]), 3)
+    assert tally.obstacle_contact.shape == (3, 8, 3)
+
+
+def test_reference_table_equals_the_quintic_bit_for_bit():
+    sim = FleetSimulation(usv.make_config("paper2006"), batch_size=2)
+    state = sim.reset([0, 1])
+    times = [state.time]
+    for _ in range(sim.config.simulation.guidance_steps + 3):
+        state, _ = sim.step(state, np.zeros((2, 8, 2)))
+        times.append(state.time)
+    world = sim.world
+    for time in [*times, np.array([3.05, 0.1]), np.array([0.0, 1e6])]:
+        direct = quintic_path(time, world.path_start, world.path_goal, world.path_duration)
+        table = sim.barycenter_reference(time)
+        assert all(np.array_equal(a, b) for a, b in zip(direct, table))
+
+
+def test_benchmark_command_quick(tmp_path, capsys):
+    path = tmp_path / "bench.json"
+    assert main(["benchmark", "--quick", "--no-competitors", "--seconds", "0.01", "--json", str(path)]) == 0
+    report = json.loads(path.read_text())
+    names = {(r["name"], r["batch"], r["agents"]) for r in report["results"]}
+    assert {
+        ("pettingzoo", 1, 8),
+        ("pettingzoo_nsb", 1, 8),
+        ("batched", 64, 8),
+        ("batched_nsb", 1, 8),
+        ("pettingzoo", 1, 4),
+    } <= names
+    assert all(
+        r["env_steps_per_s"] > 0 and r["vessel_steps_per_s"] == r["env_steps_per_s"] * r["agents"] for r in report["results"]
+    )
+    assert report["machine"]["cores"] and "pettingzoo: NSB step cost / random step cost - 1" in report["ratios"]
+    assert "PettingZoo env, random" in capsys.readouterr().out

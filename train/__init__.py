@@ -1,0 +1,1 @@
+"""Training recipes: one readable script per recipe (``python -m train.ppo --help``)."""

@@ -1,0 +1,568 @@
+"""PPO with parameter sharing on the batched ``usv_formation_v0`` env (stable-baselines3).
+
+One network drives every vessel: each (episode, vessel) pair is one slot of an SB3
+``VecEnv`` (``usv_formation_env.make_vec_env``), so a rollout of ``n_steps`` collects
+``n_steps * num_envs * n_vessels`` agent-steps and SB3 counts timesteps in agent-steps.
+Every vessel receives the shared team reward of :mod:`usv_formation_env.reward`, the
+same function that scores NSB.
+
+Action modes:
+
+- ``velocity``: PPO from scratch, the action is the desired velocity over ground.
+- ``residual``: PPO over NSB, the action is a correction of up to ``residual_scale``
+  (2 m/s) added to NSB's command. The actor's last layer starts at zero and the
+  log standard deviation at ``log_std_init`` (-2.5: a spread of 0.16 m/s), so the
+  initial deterministic policy *is* NSB and training starts at NSB's return.
+
+A run directory (default ``runs/{scenario}__{mode}__seed{seed}``) holds ``args.json``,
+TensorBoard logs (``tb/``), ``evaluations.csv`` (periodic evaluation on held-out seeds,
+with NSB's return on the same seeds), ``checkpoints/`` (model + VecNormalize statistics),
+``throughput.json`` and, at the end, ``final_model.zip`` + ``final_vecnormalize.pkl``,
+which ``usv-formation evaluate --policy ppo:RUN_DIR`` loads. ``--resume`` continues from
+the last checkpoint in the same TensorBoard run and evaluation log.
+
+Usage::
+
+    python -m train.ppo --action-mode residual --scenario paper2006 --total-timesteps 8000000
+    python -m train.ppo --action-mode residual --resume          # continue an interrupted run
+    tensorboard --logdir runs
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import os
+import re
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+EVAL_COLUMNS = (
+    "timesteps",
+    "wall_time_s",
+    "scenario",
+    "episodes",
+    "mean_return",
+    "std_return",
+    "nsb_mean_return",
+    "mean_collisions",
+    "nsb_mean_collisions",
+    "success_rate",
+    "mean_final_formation_error_m",
+    "mean_final_barycenter_error_m",
+)
+
+
+@dataclass
+class Args:
+    """Arguments of the PPO recipe (each is a ``--flag``; ``python -m train.ppo --help``)."""
+
+    scenario: str = "paper2006"
+    """training scenario (a registered name, e.g. paper2006 or a procedural one)"""
+    action_mode: str = "residual"
+    """velocity (from scratch) or residual (over NSB)"""
+    total_timesteps: int = 8_000_000
+    """training budget in agent-steps (vessel-steps), as SB3 counts them"""
+    num_envs: int = 16
+    """parallel episodes; the VecEnv has num_envs * n_vessels slots"""
+    seed: int = 0
+    """seed of the training episodes, the network initialisation and the sampling"""
+    max_time: float | None = None
+    """override of the training missions' length, s (default: the scenario's); longer missions mean more
+    station keeping per episode, short ones are for smoke tests"""
+    eval_max_time: float | None = None
+    """override of the evaluation missions' length, s (default: the scenario's)"""
+    learning_rate: float = 1e-4
+    n_steps: int = 128
+    """steps per slot per rollout"""
+    batch_size: int = 4096
+    n_epochs: int = 5
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.1
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    target_kl: float | None = None
+    log_std_init: float | None = None
+    """initial log std of the Gaussian policy (default: -2.5 in residual mode, -0.5 in velocity mode)"""
+    net_arch: tuple[int, ...] = (64, 64)
+    """hidden layers of the actor and of the critic"""
+    policy_fields: tuple[str, ...] = ("all",)
+    """observation fields the actor and critic see: all, fleet (baselines.ppo_features.FLEET_FIELDS) or field names"""
+    norm_obs: bool = True
+    """normalise observations with running statistics (saved with the model)"""
+    norm_reward: bool = True
+    """scale rewards by a running estimate of the return's std (training only)"""
+    eval_scenarios: tuple[str, ...] = ("paper2006",)
+    """scenarios of the periodic evaluation"""
+    eval_seeds: str = "100000-100049"
+    """held-out episode seeds, e.g. 100000-100049 or 5,6,7; training never uses them"""
+    eval_episodes: int = 10
+    """episodes per scenario in each periodic evaluation (the first of --eval-seeds)"""
+    eval_freq: int = 1_000_000
+    """agent-steps between periodic evaluations (0: only at the start and the end)"""
+    checkpoint_freq: int = 1_000_000
+    """agent-steps between checkpoints"""
+    run_dir: str | None = None
+    """default: runs/{scenario}__{action_mode}__seed{seed}"""
+    resume: bool = False
+    """continue the run in --run-dir from its last checkpoint"""
+    progress_bar: bool = True
+    torch_threads: int = 1
+    """torch intra-op threads (the env steps on the main thread too)"""
+    throughput_seconds: float = 3.0
+    """how long to time the env alone before training (throughput.json)"""
+    verbose: int = 0
+
+
+# --------------------------------------------------------------------------- arguments
+def _field_help(cls: type) -> dict[str, str]:
+    """The attribute docstrings of a dataclass (CleanRL/tyro style), from its source."""
+    import inspect
+
+    source = inspect.getsource(cls)
+    return {m.group(1): m.group(2).strip() for m in re.finditer(r"\n    (\w+): [^\n]*\n    \"\"\"(.*?)\"\"\"", source, re.S)}
+
+
+def _parse_value(kind: str) -> Callable[[str], Any]:
+    if "float" in kind:
+        return float
+    if "int" in kind:
+        return int
+    return str
+
+
+def parse_args(argv: Sequence[str] | None = None) -> Args:
+    """Parse ``--flag value`` pairs into :class:`Args` (names with dashes)."""
+    parser = argparse.ArgumentParser(prog="python -m train.ppo", description=__doc__.split("\n\n")[0])
+    helps = _field_help(Args)
+    for f in dataclasses.fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        kind = str(f.type)
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        text = f"{helps.get(f.name, '')} (default: {default})".strip()
+        if kind == "bool":
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=text)
+        elif kind.startswith("tuple"):
+            item = int if "int" in kind else str
+            parser.add_argument(flag, nargs="+", type=item, default=default, help=text)
+        else:
+            parser.add_argument(flag, type=_parse_value(kind), default=default, help=text)
+    ns = parser.parse_args(argv)
+    values = {f.name: getattr(ns, f.name) for f in dataclasses.fields(Args)}
+    for name in ("net_arch", "eval_scenarios", "policy_fields"):
+        values[name] = tuple(values[name])
+    args = Args(**values)
+    if args.action_mode not in ("velocity", "residual"):
+        parser.error(f"--action-mode={args.action_mode!r} is invalid: must be velocity or residual")
+    if args.log_std_init is None:
+        args.log_std_init = -2.5 if args.action_mode == "residual" else -0.5
+    if args.run_dir is None:
+        args.run_dir = f"runs/{args.scenario}__{args.action_mode}__seed{args.seed}"
+    return args
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"100-149"`` or ``"5,6,9"`` (or a mix, ``"1-3,7"``) as a list of seeds."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if "-" in part:
+            lo, hi = (int(x) for x in part.split("-", 1))
+            seeds.extend(range(lo, hi + 1))
+        elif part:
+            seeds.append(int(part))
+    if not seeds or min(seeds) < 0:
+        raise ValueError(f"--eval-seeds={text!r} must list non-negative seeds, e.g. 100000-100049")
+    return seeds
+
+
+# --------------------------------------------------------------------------- environments
+def scenario_overrides(args: Args, evaluation: bool = False) -> dict[str, Any]:
+    max_time = args.eval_max_time if evaluation else args.max_time
+    return {} if max_time is None else {"max_time": max_time}
+
+
+def make_training_env(args: Args, heldout: set[int], seed_offset: int = 0):
+    """The SB3 VecEnv of the training scenario: ``num_envs * n_vessels`` slots.
+
+    Uses ``usv_formation_env.make_vec_env`` (the batched env) when it exists, else the
+    PettingZoo env through SuperSuit. Episode seeds never come from ``heldout``.
+    """
+    import usv_formation_env as usv
+
+    overrides = scenario_overrides(args)
+    seed = args.seed * 1_000_003 + seed_offset
+    if hasattr(usv, "make_vec_env"):
+        return usv.make_vec_env(
+            scenario=args.scenario,
+            num_envs=args.num_envs,
+            action_mode=args.action_mode,
+            seed=seed,
+            exclude_seeds=heldout,
+            **overrides,
+        )
+    return _supersuit_vec_env(args.scenario, args.num_envs, args.action_mode, seed, heldout, overrides)
+
+
+def _supersuit_vec_env(scenario: str, num_envs: int, action_mode: str, seed: int, heldout: set[int], overrides: dict):
+    import supersuit as ss
+    from pettingzoo.utils import BaseParallelWrapper
+
+    import usv_formation_env as usv
+
+    class HeldOutSeeds(BaseParallelWrapper):
+        """Draws every episode seed from its own generator, skipping the held-out seeds."""
+
+        def __init__(self, env, rng: np.random.Generator) -> None:
+            super().__init__(env)
+            self.rng = rng
+
+        def reset(self, seed=None, options=None):
+            episode_seed = int(self.rng.integers(2**31 - 1))
+            while episode_seed in heldout:
+                episode_seed = int(self.rng.integers(2**31 - 1))
+            return self.env.reset(seed=episode_seed, options=options)
+
+    from supersuit.vector import ConcatVecEnv
+    from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
+
+    envs = [
+        ss.pettingzoo_env_to_vec_env_v1(
+            HeldOutSeeds(usv.parallel_env(scenario, action_mode=action_mode, **overrides), np.random.default_rng([seed, k]))
+        )
+        for k in range(num_envs)
+    ]
+    return SB3VecEnvWrapper(ConcatVecEnv([lambda e=e: e for e in envs]))
+
+
+def measure_env_throughput(venv, seconds: float = 3.0) -> dict[str, float]:
+    """Agent-steps/s of the training VecEnv alone, zero actions (NSB itself in residual mode)."""
+    venv.reset()
+    actions = np.zeros((venv.num_envs, *venv.action_space.shape), dtype=np.float32)
+    steps = 0
+    start = time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        venv.step(actions)
+        steps += 1
+    elapsed = time.perf_counter() - start
+    return {"agent_steps_per_s": steps * venv.num_envs / elapsed, "vec_steps_per_s": steps / elapsed, "slots": venv.num_envs}
+
+
+# --------------------------------------------------------------------------- evaluation
+def run_episodes(
+    act: Callable[[np.ndarray], np.ndarray] | None,
+    scenario: str,
+    action_mode: str,
+    seeds: Sequence[int],
+    overrides: dict[str, Any],
+) -> list[dict[str, Any]]:
+    """Final metrics (the env's ``infos["metrics"]``) of one episode per seed, all stepped as one batch.
+
+    ``act`` maps observations (B, n, obs_dim) to actions (B, n, 2); None is NSB (zero
+    residuals, which reproduce NSB's episodes bit for bit in either action mode).
+    """
+    import usv_formation_env as usv
+
+    mode = "residual" if act is None else action_mode
+    batch = usv.batched_env(scenario=scenario, num_envs=len(seeds), action_mode=mode, autoreset=True, **overrides)
+    obs = batch.reset(seed=[int(s) for s in seeds])
+    finals: list[dict[str, Any] | None] = [None] * len(seeds)
+    zeros = np.zeros((*obs.shape[:-1], 2), dtype=np.float32)
+    cap = batch.config.simulation.guidance_steps + 1
+    for _ in range(cap):
+        actions = zeros if act is None else np.asarray(act(obs), dtype=np.float32)
+        obs, _, terminated, truncated, infos = batch.step(actions)
+        for b in np.flatnonzero(terminated | truncated):
+            if finals[b] is None:
+                finals[b] = {k: v[b].item() for k, v in infos["metrics"].items()}
+        if all(f is not None for f in finals):
+            break
+    else:
+        raise RuntimeError(f"some evaluation episode did not end within {cap} steps")
+    return [dict(m, seed=int(s)) for m, s in zip(finals, seeds)]
+
+
+def summarize(episodes: list[dict[str, Any]]) -> dict[str, float]:
+    returns = np.array([e["return"] for e in episodes])
+    return {
+        "episodes": len(episodes),
+        "mean_return": float(returns.mean()),
+        "std_return": float(returns.std()),
+        "mean_collisions": float(np.mean([e["collisions"] for e in episodes])),
+        "success_rate": float(np.mean([e["success"] for e in episodes])),
+        "mean_final_formation_error_m": float(np.mean([e["formation_error_m"] for e in episodes])),
+        "mean_final_barycenter_error_m": float(np.mean([e["barycenter_error_m"] for e in episodes])),
+    }
+
+
+def make_callbacks(args: Args, run_dir: Path, seeds: list[int], start_wall: float, wall_offset: float):
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+
+    overrides = scenario_overrides(args, evaluation=True)
+    eval_csv = run_dir / "evaluations.csv"
+    nsb_cache: dict[str, dict[str, float]] = {}
+
+    class PeriodicEvaluation(BaseCallback):
+        """Evaluates the deterministic policy on the held-out seeds every ``eval_freq`` agent-steps."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.last_eval = -1
+
+        def _act(self, obs: np.ndarray) -> np.ndarray:
+            venv = self.model.get_env()
+            flat = obs.reshape(-1, obs.shape[-1]).astype(np.float32)
+            if hasattr(venv, "normalize_obs") and args.norm_obs:
+                flat = venv.normalize_obs(flat).astype(np.float32)
+            actions, _ = self.model.predict(flat, deterministic=True)
+            return np.clip(actions, -1.0, 1.0).reshape(*obs.shape[:-1], -1)
+
+        def evaluate(self) -> None:
+            self.last_eval = self.num_timesteps
+            rows = []
+            for scenario in args.eval_scenarios:
+                if scenario not in nsb_cache:
+                    nsb_cache[scenario] = summarize(run_episodes(None, scenario, args.action_mode, seeds, overrides))
+                stats = summarize(run_episodes(self._act, scenario, args.action_mode, seeds, overrides))
+                nsb = nsb_cache[scenario]
+                for key, value in stats.items():
+                    self.logger.record(f"eval/{scenario}/{key}", value)
+                self.logger.record(f"eval/{scenario}/return_minus_nsb", stats["mean_return"] - nsb["mean_return"])
+                rows.append(
+                    {
+                        "timesteps": self.num_timesteps,
+                        "wall_time_s": round(wall_offset + time.perf_counter() - start_wall, 1),
+                        "scenario": scenario,
+                        **stats,
+                        "nsb_mean_return": nsb["mean_return"],
+                        "nsb_mean_collisions": nsb["mean_collisions"],
+                    }
+                )
+                print(
+                    f"[eval] {self.num_timesteps:>10} agent-steps {scenario}: return {stats['mean_return']:.2f} "
+                    f"(NSB {nsb['mean_return']:.2f}), collisions {stats['mean_collisions']:.2f}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+            self.logger.dump(self.num_timesteps)
+            new = not eval_csv.exists()
+            with open(eval_csv, "a", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=EVAL_COLUMNS, extrasaction="ignore")
+                if new:
+                    writer.writeheader()
+                writer.writerows(rows)
+
+        def _on_training_start(self) -> None:
+            if self.num_timesteps == 0 or not eval_csv.exists():
+                self.evaluate()
+
+        def _on_step(self) -> bool:
+            if args.eval_freq > 0 and self.num_timesteps - max(self.last_eval, 0) >= args.eval_freq:
+                self.evaluate()
+            return True
+
+        def _on_training_end(self) -> None:
+            if self.last_eval != self.num_timesteps:
+                self.evaluate()
+
+    slots = args.num_envs * _n_vessels(args)
+    checkpoints = CheckpointCallback(
+        save_freq=max(args.checkpoint_freq // slots, 1),
+        save_path=str(run_dir / "checkpoints"),
+        name_prefix="ckpt",
+        save_vecnormalize=True,
+    )
+    evaluation = PeriodicEvaluation()
+    return CallbackList([checkpoints, evaluation]), evaluation
+
+
+def _n_vessels(args: Args) -> int:
+    import usv_formation_env as usv
+
+    return usv.make_config(args.scenario, **scenario_overrides(args)).n_vessels
+
+
+def last_checkpoint(run_dir: Path) -> tuple[Path, Path | None, int] | None:
+    """The newest ``ckpt_<steps>_steps.zip`` of the run, its VecNormalize file and its step count."""
+    found = []
+    for path in (run_dir / "checkpoints").glob("ckpt_*_steps.zip"):
+        match = re.fullmatch(r"ckpt_(\d+)_steps", path.stem)
+        if match:
+            found.append((int(match.group(1)), path))
+    if not found:
+        return None
+    steps, path = max(found)
+    stats = path.with_name(f"ckpt_vecnormalize_{steps}_steps.pkl")
+    return path, stats if stats.exists() else None, steps
+
+
+RESUME_OVERRIDES = ("total_timesteps", "progress_bar", "verbose", "eval_freq", "checkpoint_freq", "torch_threads", "resume")
+"""Arguments a resumed run takes from its command line; all others come from the run's args.json."""
+
+
+def resumed_args(args: Args, run_dir: Path) -> Args:
+    """The stored arguments of the run in ``run_dir`` with :data:`RESUME_OVERRIDES` from ``args``."""
+    stored = json.loads((run_dir / "args.json").read_text())
+    for name in ("net_arch", "eval_scenarios", "policy_fields"):
+        stored[name] = tuple(stored.get(name, ("all",)))
+    stored.update({name: getattr(args, name) for name in RESUME_OVERRIDES})
+    return Args(**stored)
+
+
+def _wall_time_at(eval_csv: Path, steps: int) -> float:
+    """Training wall time of the run when it reached ``steps`` agent-steps (from its evaluation log)."""
+    if not eval_csv.exists():
+        return 0.0
+    with open(eval_csv, newline="") as f:
+        times = [float(r["wall_time_s"]) for r in csv.DictReader(f) if int(r["timesteps"]) <= steps]
+    return max(times, default=0.0)
+
+
+# --------------------------------------------------------------------------- main
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    torch.set_num_threads(args.torch_threads)
+    run_dir = Path(args.run_dir)
+    seeds = parse_seeds(args.eval_seeds)
+    eval_seeds = seeds[: args.eval_episodes]
+    resume = last_checkpoint(run_dir) if args.resume else None
+    if args.resume and resume is None:
+        print(f"--resume: no checkpoint in {run_dir / 'checkpoints'}; starting a new run", file=sys.stderr)
+    if resume is None and (run_dir / "evaluations.csv").exists():
+        raise SystemExit(f"{run_dir} already holds a run: pass --resume to continue it or choose another --run-dir")
+    wall_offset = 0.0
+    if resume is not None:
+        args = resumed_args(args, run_dir)
+        wall_offset = _wall_time_at(run_dir / "evaluations.csv", resume[2])
+    run_dir.mkdir(parents=True, exist_ok=True)
+    state_path = run_dir / "throughput.json"
+    (run_dir / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2) + "\n")
+
+    # A resumed run draws new training episodes (its seed stream is offset by the step count).
+    raw = make_training_env(args, set(seeds), seed_offset=0 if resume is None else resume[2])
+    env_throughput = measure_env_throughput(raw, args.throughput_seconds)
+    venv = VecMonitor(raw)
+    if resume is not None and resume[1] is not None:
+        venv = VecNormalize.load(str(resume[1]), venv)
+        venv.training = True
+    elif args.norm_obs or args.norm_reward:
+        venv = VecNormalize(venv, norm_obs=args.norm_obs, norm_reward=args.norm_reward, gamma=args.gamma, clip_obs=10.0)
+
+    if resume is not None:
+        model = PPO.load(str(resume[0]), env=venv, device="cpu", tensorboard_log=str(run_dir / "tb"))
+        print(f"resuming {run_dir} from {resume[0].name} ({model.num_timesteps} agent-steps)", file=sys.stderr)
+    else:
+        model = build_model(args, venv)
+
+    remaining = args.total_timesteps - model.num_timesteps
+    callbacks, _ = make_callbacks(args, run_dir, eval_seeds, time.perf_counter(), wall_offset)
+    start = time.perf_counter()
+    start_steps = model.num_timesteps
+    if remaining > 0:
+        model.learn(
+            total_timesteps=remaining,
+            callback=callbacks,
+            progress_bar=args.progress_bar,
+            reset_num_timesteps=resume is None,
+            tb_log_name="PPO",
+        )
+    elapsed = time.perf_counter() - start
+    model.save(str(run_dir / "final_model.zip"))
+    if isinstance(venv, VecNormalize):
+        venv.save(str(run_dir / "final_vecnormalize.pkl"))
+    trained = model.num_timesteps - start_steps
+    summary = {
+        "env": env_throughput,
+        "training_agent_steps_per_s": trained / elapsed if elapsed > 0 else None,
+        "num_timesteps": int(model.num_timesteps),
+        "wall_time_s": wall_offset + elapsed,
+        "slots": venv.num_envs,
+    }
+    state_path.write_text(json.dumps(summary, indent=2) + "\n")
+    print(
+        f"trained {trained} agent-steps in {elapsed:.0f} s ({summary['training_agent_steps_per_s'] or 0:.0f} agent-steps/s with "
+        f"evaluation; env alone {env_throughput['agent_steps_per_s']:.0f}); model in {run_dir / 'final_model.zip'}",
+        file=sys.stderr,
+    )
+    venv.close()
+    return 0
+
+
+def policy_kwargs(args: Args) -> dict[str, Any]:
+    """SB3 ``policy_kwargs``: network sizes, initial log std and the observation fields shown to the networks."""
+    kwargs: dict[str, Any] = {
+        "net_arch": {"pi": list(args.net_arch), "vf": list(args.net_arch)},
+        "log_std_init": args.log_std_init,
+    }
+    if tuple(args.policy_fields) != ("all",):
+        import usv_formation_env as usv
+        from baselines.ppo_features import FLEET_FIELDS, FieldSelector
+        from usv_formation_env.observation import observation_layout
+
+        names = FLEET_FIELDS if tuple(args.policy_fields) == ("fleet",) else tuple(args.policy_fields)
+        config = usv.make_config(args.scenario)
+        layout = observation_layout(config.env, include_nsb=args.action_mode == "residual")
+        names = tuple(n for n in names if n in layout.names or not n.startswith("nsb_"))  # nsb_* only in residual mode
+        kwargs["features_extractor_class"] = FieldSelector
+        kwargs["features_extractor_kwargs"] = {"indices": [layout.index(n) for n in names]}
+    return kwargs
+
+
+def build_model(args: Args, venv: Any) -> Any:
+    """A new SB3 PPO model on ``venv``; in residual mode its initial mean action is exactly zero."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.utils import set_random_seed
+
+    # PPO(seed=...) would seed the VecEnv, which SuperSuit's cannot be: seed python, numpy
+    # and torch (the network and the action sampling) here, the training episodes in the env.
+    set_random_seed(args.seed)
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        learning_rate=args.learning_rate,
+        n_steps=args.n_steps,
+        batch_size=args.batch_size,
+        n_epochs=args.n_epochs,
+        gamma=args.gamma,
+        gae_lambda=args.gae_lambda,
+        clip_range=args.clip_range,
+        ent_coef=args.ent_coef,
+        vf_coef=args.vf_coef,
+        max_grad_norm=args.max_grad_norm,
+        target_kl=args.target_kl,
+        policy_kwargs=policy_kwargs(args),
+        tensorboard_log=str(Path(args.run_dir) / "tb"),
+        device="cpu",
+        verbose=args.verbose,
+    )
+    if args.action_mode == "residual":
+        zero_residual_init(model)
+    return model
+
+
+def zero_residual_init(model: Any) -> None:
+    """Zero the actor's output layer: the mean action is exactly 0 (NSB) for every observation."""
+    import torch
+
+    with torch.no_grad():
+        model.policy.action_net.weight.zero_()
+        model.policy.action_net.bias.zero_()
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("PYTHONUNBUFFERED", "1")
+    sys.exit(main())
