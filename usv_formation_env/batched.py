@@ -78,7 +78,7 @@ from .obstacles import closest_obstacle_points
 from .reward import REWARD_TERMS, RewardOutput, score_step
 from .scenarios import make_config, world_sampler_for
 from .simulation import FleetSimulation, FleetState, StepRecord
-from .world import World
+from .world import World, episode_world_rng
 
 __all__ = [
     "METRICS",
@@ -150,12 +150,6 @@ def env_config_and_sampler(
     if world_sampler is None and scenario is not None and not isinstance(config, FleetConfig):
         world_sampler = world_sampler_for(scenario)
     return cfg, world_sampler
-
-
-def episode_world_rng(seed: int) -> np.random.Generator:
-    """The generator a world sampler receives for episode seed ``seed``: a child stream of the seed,
-    independent of the stream of the initial poses."""
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,)))
 
 
 def _check_seed(seed: Any, what: str = "seed") -> int | None:

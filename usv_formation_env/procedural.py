@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from .config import ConfigError, FleetConfig, Obstacle, PointObstacle, PolygonObstacle, PolylineObstacle, SegmentObstacle
-from .world import World
+from .world import World, episode_world_rng
 
 __all__ = [
     "NarrowChannelSampler",
@@ -54,16 +54,6 @@ __all__ = [
 ]
 
 WorldSampler = Callable[[FleetConfig, np.random.Generator], World]
-
-
-def episode_world_rng(seed: int) -> np.random.Generator:
-    """The generator a world sampler receives for episode seed ``seed``.
-
-    The same derivation as :meth:`UsvFormationEnv.reset
-    <usv_formation_env.env.parallel.UsvFormationEnv.reset>` (a test holds them equal): a
-    child stream of the seed, independent of the stream of the initial poses.
-    """
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,)))
 
 
 def episode_config(sampler: Any, config: FleetConfig, seed: int) -> FleetConfig:

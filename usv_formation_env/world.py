@@ -16,7 +16,16 @@ from .config import FleetConfig
 from .guidance.tasks import formation_template
 from .obstacles import ObstacleField, obstacle_field, stack_fields
 
-__all__ = ["World"]
+__all__ = ["World", "episode_world_rng"]
+
+
+def episode_world_rng(seed: int | None) -> np.random.Generator:
+    """The generator a world sampler receives for episode seed ``seed``.
+
+    A child stream of the seed (spawn key 1), independent of the stream the initial
+    poses are drawn from, so that a sampled world never shifts the initial configuration.
+    """
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,)))
 
 
 @dataclass(frozen=True)
