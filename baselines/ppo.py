@@ -101,8 +101,14 @@ class SavedPPO:
                 f"(action mode {self.action_mode!r}): evaluate it in the env settings it was trained in"
             )
         flat = self.normalize(obs.reshape(-1, self.obs_dim))
-        actions, _ = self.model.predict(flat, deterministic=True)
-        actions = np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
+        import torch
+
+        # the Gaussian's mean, computed as SB3's predict(deterministic=True) does, without its per-call overhead
+        policy = self.model.policy
+        with torch.no_grad():
+            features = policy.extract_features(torch.as_tensor(flat), policy.pi_features_extractor)
+            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+        actions = np.clip(mean.numpy().astype(np.float32), -1.0, 1.0)
         return actions.reshape(*obs.shape[:-1], -1)
 
 

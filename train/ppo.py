@@ -4,27 +4,42 @@ One network drives every vessel: each (episode, vessel) pair is one slot of an S
 ``VecEnv`` (``usv_formation_env.make_vec_env``), so a rollout of ``n_steps`` collects
 ``n_steps * num_envs * n_vessels`` agent-steps and SB3 counts timesteps in agent-steps.
 Every vessel receives the shared team reward of :mod:`usv_formation_env.reward`, the
-same function that scores NSB.
+same function that scores NSB; nothing here changes it.
 
 Action modes:
 
 - ``velocity``: PPO from scratch, the action is the desired velocity over ground.
 - ``residual``: PPO over NSB, the action is a correction of up to ``residual_scale``
-  (2 m/s) added to NSB's command. The actor's last layer starts at zero and the
-  log standard deviation at ``log_std_init`` (-2.5: a spread of 0.16 m/s), so the
-  initial deterministic policy *is* NSB and training starts at NSB's return.
+  (2 m/s) added to NSB's command. The actor's last layer starts at zero, so the initial
+  mean action is exactly zero and the deterministic initial policy *is* NSB, bit for bit;
+  the exploration spread starts at ``exp(log_std_init)`` = 0.22 (0.45 m/s).
+
+What the residual recipe is built for (see the README): NSB's barycenter task is a pure
+proportional law and the surge loop has no integral action, so under the sea current the
+fleet settles 0.79 m downstream of its reference and pays the barycenter term at every
+step of station keeping, while the funnel passage is chaotic (tiny command changes move
+an episode's return by tens of points either way). Hence the defaults: ``gamma=0.9``
+(a 1 s horizon) and Monte-Carlo advantages (``gae_lambda=1``) keep the passage's noise
+and a partial-state critic's bias out of the advantages; ``policy_fields=fleet`` shows
+the networks only the fields that every vessel at station sees alike (own motion,
+heading, barycenter error and rate, the NSB command), so what they learn moves the
+fleet together rather than pulling vessels off their slots; training missions of 400 s
+(``--max-time 400``) give each episode more station keeping.
 
 A run directory (default ``runs/{scenario}__{mode}__seed{seed}``) holds ``args.json``,
-TensorBoard logs (``tb/``), ``evaluations.csv`` (periodic evaluation on held-out seeds,
-with NSB's return on the same seeds), ``checkpoints/`` (model + VecNormalize statistics),
-``throughput.json`` and, at the end, ``final_model.zip`` + ``final_vecnormalize.pkl``,
-which ``usv-formation evaluate --policy ppo:RUN_DIR`` loads. ``--resume`` continues from
-the last checkpoint in the same TensorBoard run and evaluation log.
+TensorBoard logs (``tb/``), ``evaluations.csv`` (periodic deterministic evaluation on
+held-out seeds, with NSB's return on the same seeds; it steps the episodes as one batch
+of the same env core, which gives the env's returns and metrics many times faster than
+``usv-formation evaluate``'s one-episode-at-a-time loop), ``checkpoints/`` (model and
+VecNormalize statistics), ``throughput.json`` (agent-steps/s of training and of the env
+alone) and, at the end, ``final_model.zip`` + ``final_vecnormalize.pkl``, which
+``usv-formation evaluate --policy ppo:RUN_DIR`` loads. ``--resume`` continues from the
+last checkpoint in the same TensorBoard run and evaluation log.
 
 Usage::
 
-    python -m train.ppo --action-mode residual --scenario paper2006 --total-timesteps 8000000
-    python -m train.ppo --action-mode residual --resume          # continue an interrupted run
+    python -m train.ppo --action-mode residual --scenario random_current --max-time 400
+    python -m train.ppo --action-mode residual --scenario random_current --resume   # after an interruption
     tensorboard --logdir runs
 """
 
@@ -69,9 +84,9 @@ class Args:
     """training scenario (a registered name, e.g. paper2006 or a procedural one)"""
     action_mode: str = "residual"
     """velocity (from scratch) or residual (over NSB)"""
-    total_timesteps: int = 8_000_000
+    total_timesteps: int = 2_000_000
     """training budget in agent-steps (vessel-steps), as SB3 counts them"""
-    num_envs: int = 16
+    num_envs: int = 64
     """parallel episodes; the VecEnv has num_envs * n_vessels slots"""
     seed: int = 0
     """seed of the training episodes, the network initialisation and the sampling"""
@@ -81,36 +96,39 @@ class Args:
     eval_max_time: float | None = None
     """override of the evaluation missions' length, s (default: the scenario's)"""
     learning_rate: float = 1e-4
-    n_steps: int = 128
+    n_steps: int = 64
     """steps per slot per rollout"""
-    batch_size: int = 4096
-    n_epochs: int = 5
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
+    batch_size: int = 8192
+    n_epochs: int = 4
+    gamma: float = 0.9
+    """discount: 0.9 (a 1 s horizon) keeps the chaotic consequences of the funnel passage out of the advantages"""
+    gae_lambda: float = 1.0
+    """1.0: Monte-Carlo advantages, unbiased by a critic that sees only part of the state"""
     clip_range: float = 0.1
     ent_coef: float = 0.0
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     target_kl: float | None = None
     log_std_init: float | None = None
-    """initial log std of the Gaussian policy (default: -2.5 in residual mode, -0.5 in velocity mode)"""
+    """initial log std of the Gaussian policy (default: -1.5 in residual mode, a 0.45 m/s spread, and -0.5 in velocity mode)"""
     net_arch: tuple[int, ...] = (64, 64)
     """hidden layers of the actor and of the critic"""
-    policy_fields: tuple[str, ...] = ("all",)
-    """observation fields the actor and critic see: all, fleet (baselines.ppo_features.FLEET_FIELDS) or field names"""
+    policy_fields: tuple[str, ...] = ("auto",)
+    """observation fields the networks see: all, fleet (baselines.ppo_features.FLEET_FIELDS) or field names;
+    auto: fleet in residual mode, all in velocity mode"""
     norm_obs: bool = True
     """normalise observations with running statistics (saved with the model)"""
     norm_reward: bool = True
     """scale rewards by a running estimate of the return's std (training only)"""
     eval_scenarios: tuple[str, ...] = ("paper2006",)
     """scenarios of the periodic evaluation"""
-    eval_seeds: str = "100000-100049"
-    """held-out episode seeds, e.g. 100000-100049 or 5,6,7; training never uses them"""
-    eval_episodes: int = 10
+    eval_seeds: str = "100000-100199"
+    """held-out episode seeds, e.g. 100000-100199 or 5,6,7; training never uses them"""
+    eval_episodes: int = 32
     """episodes per scenario in each periodic evaluation (the first of --eval-seeds)"""
-    eval_freq: int = 1_000_000
+    eval_freq: int = 500_000
     """agent-steps between periodic evaluations (0: only at the start and the end)"""
-    checkpoint_freq: int = 1_000_000
+    checkpoint_freq: int = 500_000
     """agent-steps between checkpoints"""
     run_dir: str | None = None
     """default: runs/{scenario}__{action_mode}__seed{seed}"""
@@ -165,7 +183,9 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
     if args.action_mode not in ("velocity", "residual"):
         parser.error(f"--action-mode={args.action_mode!r} is invalid: must be velocity or residual")
     if args.log_std_init is None:
-        args.log_std_init = -2.5 if args.action_mode == "residual" else -0.5
+        args.log_std_init = -1.5 if args.action_mode == "residual" else -0.5
+    if args.policy_fields == ("auto",):
+        args.policy_fields = ("fleet",) if args.action_mode == "residual" else ("all",)
     if args.run_dir is None:
         args.run_dir = f"runs/{args.scenario}__{args.action_mode}__seed{args.seed}"
     return args
@@ -193,62 +213,28 @@ def scenario_overrides(args: Args, evaluation: bool = False) -> dict[str, Any]:
 
 
 def make_training_env(args: Args, heldout: set[int], seed_offset: int = 0):
-    """The SB3 VecEnv of the training scenario: ``num_envs * n_vessels`` slots.
+    """The SB3 VecEnv of the training scenario: ``num_envs * n_vessels`` slots of the batched env.
 
-    Uses ``usv_formation_env.make_vec_env`` (the batched env) when it exists, else the
-    PettingZoo env through SuperSuit. Episode seeds never come from ``heldout``.
+    Episode seeds never come from ``heldout`` (the evaluation seeds).
     """
     import usv_formation_env as usv
 
-    overrides = scenario_overrides(args)
-    seed = args.seed * 1_000_003 + seed_offset
-    if hasattr(usv, "make_vec_env"):
-        return usv.make_vec_env(
-            scenario=args.scenario,
-            num_envs=args.num_envs,
-            action_mode=args.action_mode,
-            seed=seed,
-            exclude_seeds=heldout,
-            **overrides,
-        )
-    return _supersuit_vec_env(args.scenario, args.num_envs, args.action_mode, seed, heldout, overrides)
-
-
-def _supersuit_vec_env(scenario: str, num_envs: int, action_mode: str, seed: int, heldout: set[int], overrides: dict):
-    import supersuit as ss
-    from pettingzoo.utils import BaseParallelWrapper
-
-    import usv_formation_env as usv
-
-    class HeldOutSeeds(BaseParallelWrapper):
-        """Draws every episode seed from its own generator, skipping the held-out seeds."""
-
-        def __init__(self, env, rng: np.random.Generator) -> None:
-            super().__init__(env)
-            self.rng = rng
-
-        def reset(self, seed=None, options=None):
-            episode_seed = int(self.rng.integers(2**31 - 1))
-            while episode_seed in heldout:
-                episode_seed = int(self.rng.integers(2**31 - 1))
-            return self.env.reset(seed=episode_seed, options=options)
-
-    from supersuit.vector import ConcatVecEnv
-    from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
-
-    envs = [
-        ss.pettingzoo_env_to_vec_env_v1(
-            HeldOutSeeds(usv.parallel_env(scenario, action_mode=action_mode, **overrides), np.random.default_rng([seed, k]))
-        )
-        for k in range(num_envs)
-    ]
-    return SB3VecEnvWrapper(ConcatVecEnv([lambda e=e: e for e in envs]))
+    return usv.make_vec_env(
+        scenario=args.scenario,
+        num_envs=args.num_envs,
+        action_mode=args.action_mode,
+        seed=args.seed * 1_000_003 + seed_offset,
+        exclude_seeds=heldout,
+        **scenario_overrides(args),
+    )
 
 
 def measure_env_throughput(venv, seconds: float = 3.0) -> dict[str, float]:
     """Agent-steps/s of the training VecEnv alone, zero actions (NSB itself in residual mode)."""
     venv.reset()
     actions = np.zeros((venv.num_envs, *venv.action_space.shape), dtype=np.float32)
+    for _ in range(3):  # compile numba's kernels (cached on disk) before timing
+        venv.step(actions)
     steps = 0
     start = time.perf_counter()
     while time.perf_counter() - start < seconds:
@@ -365,6 +351,8 @@ def make_callbacks(args: Args, run_dir: Path, seeds: list[int], start_wall: floa
         def _on_training_start(self) -> None:
             if self.num_timesteps == 0 or not eval_csv.exists():
                 self.evaluate()
+            else:  # a resumed run: the next evaluation is eval_freq after the checkpoint
+                self.last_eval = self.num_timesteps
 
         def _on_step(self) -> bool:
             if args.eval_freq > 0 and self.num_timesteps - max(self.last_eval, 0) >= args.eval_freq:
@@ -437,8 +425,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     torch.set_num_threads(args.torch_threads)
     run_dir = Path(args.run_dir)
-    seeds = parse_seeds(args.eval_seeds)
-    eval_seeds = seeds[: args.eval_episodes]
     resume = last_checkpoint(run_dir) if args.resume else None
     if args.resume and resume is None:
         print(f"--resume: no checkpoint in {run_dir / 'checkpoints'}; starting a new run", file=sys.stderr)
@@ -448,6 +434,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if resume is not None:
         args = resumed_args(args, run_dir)
         wall_offset = _wall_time_at(run_dir / "evaluations.csv", resume[2])
+    seeds = parse_seeds(args.eval_seeds)
+    eval_seeds = seeds[: args.eval_episodes]
     run_dir.mkdir(parents=True, exist_ok=True)
     state_path = run_dir / "throughput.json"
     (run_dir / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2) + "\n")
@@ -508,12 +496,15 @@ def policy_kwargs(args: Args) -> dict[str, Any]:
         "net_arch": {"pi": list(args.net_arch), "vf": list(args.net_arch)},
         "log_std_init": args.log_std_init,
     }
-    if tuple(args.policy_fields) != ("all",):
+    fields = tuple(args.policy_fields)
+    if fields == ("auto",):
+        fields = ("fleet",) if args.action_mode == "residual" else ("all",)
+    if fields != ("all",):
         import usv_formation_env as usv
         from baselines.ppo_features import FLEET_FIELDS, FieldSelector
         from usv_formation_env.observation import observation_layout
 
-        names = FLEET_FIELDS if tuple(args.policy_fields) == ("fleet",) else tuple(args.policy_fields)
+        names = FLEET_FIELDS if fields == ("fleet",) else fields
         config = usv.make_config(args.scenario)
         layout = observation_layout(config.env, include_nsb=args.action_mode == "residual")
         names = tuple(n for n in names if n in layout.names or not n.startswith("nsb_"))  # nsb_* only in residual mode
@@ -527,8 +518,8 @@ def build_model(args: Args, venv: Any) -> Any:
     from stable_baselines3 import PPO
     from stable_baselines3.common.utils import set_random_seed
 
-    # PPO(seed=...) would seed the VecEnv, which SuperSuit's cannot be: seed python, numpy
-    # and torch (the network and the action sampling) here, the training episodes in the env.
+    # Seed python, numpy and torch (the network and the action sampling) here; the training
+    # episodes are seeded by the env (PPO(seed=...) would also reseed the VecEnv).
     set_random_seed(args.seed)
     model = PPO(
         "MlpPolicy",

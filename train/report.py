@@ -1,22 +1,21 @@
-"""Reference results of the shipped PPO models beside NSB: a table with 95 % intervals and learning curves.
+"""Reference results of the shipped PPO models beside NSB: tables with 95 % intervals, paired differences, learning curves.
 
-Evaluates NSB and every given model on the same held-out seeds of each scenario
-(deterministic policies, full missions), and writes
+Runs :func:`usv_formation_env.evaluation.evaluate` (the code of ``usv-formation
+evaluate``) for ``nsb`` and ``ppo:MODEL`` of every model on the same held-out seeds of
+every scenario, then writes into ``--out``:
 
-- ``results.json``: per-episode metrics of every policy, summaries and paired differences;
-- ``results.md``: the Markdown table of the README;
-- ``learning_curves.png``: held-out return during training against agent-steps and
-  wall time, from each model directory's ``evaluations.csv``.
+- ``evaluation.json`` / ``evaluation.csv``: the evaluate command's summary and per-episode rows;
+- ``comparison.json``: per policy and scenario, the paired difference to NSB of every
+  metric (policy minus NSB on the same seed, mean and Student-t 95 % interval) and the
+  seeds on which the policy's return beats NSB's;
+- ``results.md``: the tables of the README (one per scenario, then the training runs);
+- ``learning_curves.png``: held-out return during training (each model's
+  ``evaluations.csv``) against agent-steps and wall time, with NSB on the same seeds.
 
-Every policy of a scenario runs in its own action mode (NSB in the mode of the model it
-is compared with: its episodes are the same bit for bit in both modes). Intervals are
-Student-t 95 % intervals of the mean over episodes; "vs NSB" is the mean of the
-per-seed difference (policy minus NSB, paired on the seed) with its 95 % interval.
+Usage (the README's command)::
 
-Usage::
-
-    python -m train.report --models train/models/residual_paper2006 train/models/velocity_paper2006 \\
-        --scenarios paper2006 random_current --seeds 100000-100099 --out train/models/results
+    python -m train.report --models train/models/residual_random_current train/models/velocity_paper2006 \\
+        --scenarios paper2006 random_current --episodes 100 --seed 100100 --out train/models/reference
 """
 
 from __future__ import annotations
@@ -32,100 +31,76 @@ from typing import Any
 
 import numpy as np
 
-from train.ppo import parse_seeds, run_episodes
-
-METRICS = (
-    ("return", "return", "{:.2f}"),
-    ("formation_error_m", "final formation error (m)", "{:.3f}"),
-    ("barycenter_error_m", "final barycenter error (m)", "{:.3f}"),
-    ("episode_min_clearance_m", "min clearance (m)", "{:.2f}"),
-    ("clearance_violations", "clearance-violation steps", "{:.1f}"),
-    ("collisions", "collisions", "{:.2f}"),
-    ("success", "success rate", "{:.2f}"),
-    ("mean_control_effort", "control effort", "{:.2f}"),
-)
+PAIRED = ("return", "formation_error_m", "barycenter_error_m", "final_barycenter_error_m", "collisions", "control_effort")
 
 
-def interval(values: np.ndarray) -> tuple[float, float]:
-    """Mean and half-width of the Student-t 95 % interval of the mean."""
-    from scipy import stats
+def paired(result: Any, scenario: str, policy: str) -> dict[str, Any]:
+    """Paired differences (policy minus NSB, per seed) of the :data:`PAIRED` metrics, with 95 % intervals."""
+    from usv_formation_env.evaluation import interval
 
-    values = np.asarray(values, dtype=float)
-    if len(values) < 2:
-        return float(values.mean()), float("nan")
-    half = stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / np.sqrt(len(values))
-    return float(values.mean()), float(half)
-
-
-def evaluate(models: Sequence[Path], scenarios: Sequence[str], seeds: list[int]) -> dict[str, Any]:
-    from baselines.ppo import SavedPPO
-
-    loaded = [(path.name, SavedPPO(path)) for path in models]
-    out: dict[str, Any] = {"seeds": seeds, "scenarios": {}}
-    for scenario in scenarios:
-        policies: dict[str, list[dict[str, Any]]] = {}
-        start = time.perf_counter()
-        policies["nsb"] = run_episodes(None, scenario, "residual", seeds, {})
-        timings = {"nsb": time.perf_counter() - start}
-        for name, saved in loaded:
-            start = time.perf_counter()
-            policies[name] = run_episodes(saved.act, scenario, saved.action_mode, seeds, {})
-            timings[name] = time.perf_counter() - start
-            print(f"{scenario}: {name} evaluated on {len(seeds)} seeds in {timings[name]:.0f} s", file=sys.stderr, flush=True)
-        nsb = policies["nsb"]
-        summary = {}
-        for name, episodes in policies.items():
-            row = {}
-            for key, _, _ in METRICS:
-                values = np.array([float(e[key]) for e in episodes])
-                row[key] = interval(values)
-                base = np.array([float(e[key]) for e in nsb])
-                row[f"{key}_vs_nsb"] = interval(values - base)
-            row["episodes_with_collision"] = int(sum(e["collisions"] > 0 for e in episodes))
-            row["total_collisions"] = int(sum(e["collisions"] for e in episodes))
-            row["seeds_better_than_nsb"] = int(sum(e["return"] > b["return"] for e, b in zip(episodes, nsb)))
-            summary[name] = row
-        out["scenarios"][scenario] = {"episodes": policies, "summary": summary, "eval_wall_time_s": timings}
+    runs, nsb = result.episodes[scenario][policy], result.episodes[scenario]["nsb"]
+    out: dict[str, Any] = {metric: interval([r[metric] - b[metric] for r, b in zip(runs, nsb)]) for metric in PAIRED}
+    out["seeds_better_than_nsb"] = int(sum(r["return"] > b["return"] for r, b in zip(runs, nsb)))
+    out["episodes_with_collision"] = int(sum(r["collisions"] > 0 for r in runs))
+    out["nsb_episodes_with_collision"] = int(sum(b["collisions"] > 0 for b in nsb))
+    out["total_collisions"] = float(sum(r["collisions"] for r in runs))
+    out["nsb_total_collisions"] = float(sum(b["collisions"] for b in nsb))
     return out
 
 
-def markdown(results: dict[str, Any], models: Sequence[Path]) -> str:
-    seeds = results["seeds"]
+def _cell(stat: dict[str, Any], digits: int = 2, signed: bool = False) -> str:
+    lo, hi = stat["ci95"]
+    mean = f"{stat['mean']:+.{digits}f}" if signed else f"{stat['mean']:.{digits}f}"
+    return mean if lo is None else f"{mean} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def markdown(result: Any, comparison: dict[str, Any], models: Sequence[Path]) -> str:
+    seeds = result.seeds
     lines = [
-        f"Held-out seeds {seeds[0]}-{seeds[-1]} ({len(seeds)} episodes per scenario and policy, full 150 s missions, "
-        "deterministic policies); mean +- half-width of the 95 % t-interval.",
+        f"Held-out seeds {seeds[0]}-{seeds[-1]}: {len(seeds)} full missions per scenario and policy, deterministic "
+        'policies; mean [95 % interval]; "vs NSB" is the mean per-seed difference to NSB on the same seed.',
         "",
     ]
-    header = ["scenario", "policy", *(label for _, label, _ in METRICS), "return vs NSB (paired)", "seeds better than NSB"]
-    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for scenario, block in results["scenarios"].items():
-        for name, row in block["summary"].items():
-            cells = [scenario, name]
-            for key, _, fmt in METRICS:
-                mean, half = row[key]
-                cells.append(f"{fmt.format(mean)} +- {fmt.format(half)}" if np.isfinite(half) else fmt.format(mean))
-            if name == "nsb":
-                cells += ["-", "-"]
+    for scenario in result.scenarios:
+        summary = result.summary(scenario)["policies"]
+        lines += [
+            f"**{scenario}**",
+            "",
+            "| policy | return | return vs NSB | seeds better than NSB | collisions (episodes with one) | final barycenter error (m) "
+            "| formation error (m) | min clearance (m) | success rate | control effort |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for policy in result.policies:
+            s = summary[policy]
+            name = policy.removeprefix("ppo:").rstrip("/").split("/")[-1]
+            if policy == "nsb":
+                vs, better = "-", "-"
+                coll = f"{sum(r['collisions'] for r in result.episodes[scenario][policy]):.0f} ({sum(r['collisions'] > 0 for r in result.episodes[scenario][policy])})"
             else:
-                mean, half = row["return_vs_nsb"]
-                cells += [f"{mean:+.2f} +- {half:.2f}", f"{row['seeds_better_than_nsb']}/{len(seeds)}"]
-            lines.append("| " + " | ".join(cells) + " |")
-    lines.append("")
-    lines.append(
-        "| model | action mode | training scenario | agent-steps | training wall time (s) | training agent-steps/s | env alone agent-steps/s |"
-    )
-    lines.append("|---|---|---|---|---|---|---|")
+                c = comparison[scenario][policy]
+                vs, better = _cell(c["return"], 1, signed=True), f"{c['seeds_better_than_nsb']}/{len(seeds)}"
+                coll = f"{c['total_collisions']:.0f} ({c['episodes_with_collision']})"
+            lines.append(
+                f"| {name} | {_cell(s['return'], 1)} | {vs} | {better} | {coll} | {_cell(s['final_barycenter_error_m'], 3)} "
+                f"| {_cell(s['formation_error_m'])} | {_cell(s['min_clearance_m'])} | {_cell(s['success'])} | {_cell(s['control_effort'])} |"
+            )
+        lines.append("")
+    lines += [
+        "| model | action mode | training scenario | agent-steps | training wall time | training agent-steps/s (steps / wall time, as SB3's `time/fps`) | env alone, agent-steps/s |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for path in models:
         args = json.loads((path / "args.json").read_text())
         tp = json.loads((path / "throughput.json").read_text())
         lines.append(
-            f"| {path.name} | {args['action_mode']} | {args['scenario']} | {tp['num_timesteps']:,} | {tp['wall_time_s']:.0f} | "
-            f"{tp['training_agent_steps_per_s']:.0f} | {tp['env']['agent_steps_per_s']:.0f} |"
+            f"| {path.name} | {args['action_mode']} | {args['scenario']} | {tp['num_timesteps']:,} | {tp['wall_time_s'] / 60:.1f} min | "
+            f"{tp['training_agent_steps_per_s']:,.0f} | {tp['env']['agent_steps_per_s']:,.0f} |"
         )
     return "\n".join(lines) + "\n"
 
 
 def plot_learning_curves(models: Sequence[Path], path: Path) -> None:
+    """Held-out return during training: a row per model, a column per evaluation scenario, NSB on the same seeds."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -135,50 +110,60 @@ def plot_learning_curves(models: Sequence[Path], path: Path) -> None:
     for model in models:
         with open(model / "evaluations.csv", newline="") as f:
             rows_by_model[model.name] = list(csv.DictReader(f))
-    scenarios = sorted({r["scenario"] for rows in rows_by_model.values() for r in rows})
-    fig, axes = plt.subplots(len(scenarios), 2, figsize=(11, 3.6 * len(scenarios)), squeeze=False)
-    for k, scenario in enumerate(scenarios):
-        for name, rows in rows_by_model.items():
-            rows = [r for r in rows if r["scenario"] == scenario]
-            if not rows:
+    scenarios = list(dict.fromkeys(r["scenario"] for rows in rows_by_model.values() for r in rows))
+    fig, axes = plt.subplots(len(models), len(scenarios), figsize=(5.2 * len(scenarios), 3.2 * len(models)), squeeze=False)
+    for i, (name, rows) in enumerate(rows_by_model.items()):
+        for j, scenario in enumerate(scenarios):
+            ax = axes[i, j]
+            own = [r for r in rows if r["scenario"] == scenario]
+            if not own:
+                ax.set_visible(False)
                 continue
-            steps = np.array([int(r["timesteps"]) for r in rows])
-            wall = np.array([float(r["wall_time_s"]) for r in rows]) / 60
-            ret = np.array([float(r["mean_return"]) for r in rows])
-            (line,) = axes[k, 0].plot(steps / 1e6, ret, marker="o", ms=3, label=name)
-            axes[k, 1].plot(wall, ret, marker="o", ms=3, color=line.get_color(), label=name)
-            nsb = float(rows[0]["nsb_mean_return"])
-        for ax in axes[k]:
-            ax.axhline(nsb, color="k", ls="--", lw=1, label="NSB (same seeds)")
-            ax.set_ylabel(f"{scenario}: mean return")
+            steps = np.array([int(r["timesteps"]) for r in own]) / 1e6
+            ax.plot(steps, [float(r["mean_return"]) for r in own], marker="o", ms=3, color=f"C{i}", label=name)
+            ax.axhline(float(own[0]["nsb_mean_return"]), color="k", ls="--", lw=1, label="NSB, same seeds")
+            wall = float(own[-1]["wall_time_s"]) / 60
+            ax.set_title(f"{name} on {scenario}: {own[0]['episodes']} seeds, {wall:.1f} min", fontsize=9)
+            ax.set_xlabel("agent-steps (millions)")
+            ax.set_ylabel("mean return")
             ax.grid(alpha=0.3)
-        axes[k, 0].set_xlabel("agent-steps (millions)")
-        axes[k, 1].set_xlabel("training wall time (min)")
-        axes[k, 0].legend(fontsize=8)
+            ax.legend(fontsize=8)
     fig.suptitle("PPO with parameter sharing: deterministic return on held-out seeds during training")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from usv_formation_env.cli import progress_reporter
+    from usv_formation_env.evaluation import evaluate
+
     parser = argparse.ArgumentParser(prog="python -m train.report", description=__doc__.split("\n\n")[0])
     parser.add_argument("--models", nargs="+", type=Path, required=True, help="model directories (run dirs or shipped copies)")
-    parser.add_argument("--scenarios", nargs="+", default=["paper2006"], help="evaluation scenarios")
-    parser.add_argument("--seeds", default="100000-100099", help="held-out seeds (default: 100000-100099)")
+    parser.add_argument("--scenarios", nargs="+", default=["paper2006"], help="evaluation scenarios (default: paper2006)")
+    parser.add_argument("--episodes", type=int, default=100, help="episodes per policy and scenario (default: 100)")
+    parser.add_argument(
+        "--seed", type=int, default=100100, help="first seed; consecutive (default: 100100, held out in training)"
+    )
+    parser.add_argument("--max-time", type=float, default=None, help="mission length override, s (smoke tests only)")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     args = parser.parse_args(argv)
-    seeds = parse_seeds(args.seeds)
     args.out.mkdir(parents=True, exist_ok=True)
+    policies = ["nsb", *(f"ppo:{m}" for m in args.models)]
+    seeds = list(range(args.seed, args.seed + args.episodes))
     start = time.perf_counter()
-    results = evaluate(args.models, args.scenarios, seeds)
-    results["wall_time_s"] = time.perf_counter() - start
-    (args.out / "results.json").write_text(json.dumps(results, indent=1) + "\n")
-    table = markdown(results, args.models)
+    with progress_reporter("evaluating") as progress:
+        result = evaluate(policies, args.scenarios, seeds, max_time=args.max_time, progress=progress)
+    elapsed = time.perf_counter() - start
+    result.write_json(args.out / "evaluation.json")
+    result.write_csv(args.out / "evaluation.csv")
+    comparison = {s: {p: paired(result, s, p) for p in policies if p != "nsb"} for s in args.scenarios}
+    (args.out / "comparison.json").write_text(json.dumps({"seeds": seeds, "scenarios": comparison}, indent=2) + "\n")
+    table = markdown(result, comparison, args.models)
     (args.out / "results.md").write_text(table)
     plot_learning_curves(args.models, args.out / "learning_curves.png")
     print(table)
-    print(f"wrote results.json, results.md and learning_curves.png into {args.out} ({results['wall_time_s']:.0f} s)")
+    print(f"wrote evaluation.json/.csv, comparison.json, results.md and learning_curves.png into {args.out} ({elapsed:.0f} s)")
     return 0
 
 

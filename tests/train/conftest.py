@@ -9,7 +9,6 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("stable_baselines3")
-pytest.importorskip("supersuit")
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 import usv_formation_env as usv
 from baselines import NSBPolicy
 from baselines.ppo import PPOPolicy, SavedPPO, resolve_model_path
-from train.ppo import Args, build_model, make_training_env, run_episodes
+from train.ppo import build_model, make_training_env, parse_args, run_episodes
 
 SHORT = {"max_time": 5.0}
 SEEDS = [900000, 900001]
@@ -16,8 +18,8 @@ SEEDS = [900000, 900001]
 
 @pytest.fixture(scope="module")
 def fresh_residual_model(tmp_path_factory):
-    args = Args(num_envs=1, n_steps=32, batch_size=128, max_time=5.0, run_dir=str(tmp_path_factory.mktemp("fresh")))
-    args.log_std_init = -2.5
+    args = parse_args(["--num-envs", "1", "--n-steps", "32", "--batch-size", "128", "--max-time", "5"])
+    args.run_dir = str(tmp_path_factory.mktemp("fresh"))
     venv = make_training_env(args, heldout=set(SEEDS))
     yield build_model(args, venv)
     venv.close()
@@ -31,7 +33,7 @@ def test_initial_residual_policy_is_nsb(fresh_residual_model):
     with torch.no_grad():
         dist = model.policy.get_distribution(obs)
     assert torch.all(dist.distribution.mean == 0.0), "the initial mean residual must be exactly zero"
-    assert torch.allclose(dist.distribution.stddev, torch.full_like(dist.distribution.stddev, np.exp(-2.5)))
+    assert torch.allclose(dist.distribution.stddev, torch.full_like(dist.distribution.stddev, np.exp(-1.5)))
 
     def act(o):
         return model.predict(o.reshape(-1, o.shape[-1]), deterministic=True)[0].reshape(*o.shape[:-1], -1)
@@ -88,3 +90,28 @@ def test_resolve_model_path(tiny_residual_run):
     assert resolve_model_path(model)[0] == model
     with pytest.raises(FileNotFoundError, match="run directory"):
         resolve_model_path(tiny_residual_run / "missing")
+
+
+def test_evaluate_registry_loads_ppo_models(tiny_residual_run):
+    from usv_formation_env.evaluation import evaluate
+
+    spec = f"ppo:{tiny_residual_run}"
+    first = evaluate(["nsb", spec], ["paper2006"], SEEDS, max_time=3.0)
+    second = evaluate([spec, "nsb"], ["paper2006"], SEEDS, max_time=3.0)
+    assert first.episodes["paper2006"][spec] == second.episodes["paper2006"][spec], "same seeds, same table"
+    assert first.summary("paper2006")["policies"][spec] == second.summary("paper2006")["policies"][spec]
+
+
+def test_report_writes_tables_and_curves(tiny_residual_run, tmp_path):
+    from train.report import main
+
+    assert (
+        main(
+            ["--models", str(tiny_residual_run), "--episodes", "2", "--seed", "900000", "--max-time", "3", "--out", str(tmp_path)]
+        )
+        == 0
+    )
+    for name in ("evaluation.json", "evaluation.csv", "comparison.json", "results.md", "learning_curves.png"):
+        assert (tmp_path / name).is_file()
+    comparison = json.loads((tmp_path / "comparison.json").read_text())["scenarios"]["paper2006"]
+    assert set(next(iter(comparison.values()))["return"]) == {"mean", "ci95"}

@@ -42,7 +42,8 @@ def test_default_run_dir_is_named_after_scenario_mode_and_seed():
     args = parse_args(["--scenario", "paper2006", "--action-mode", "velocity", "--seed", "3"])
     assert args.run_dir == "runs/paper2006__velocity__seed3"
     assert args.log_std_init == -0.5
-    assert parse_args([]).log_std_init <= -2.0, "residual mode starts with a small spread round NSB"
+    assert parse_args([]).log_std_init <= -1.5, "residual mode starts with a small spread round NSB"
+    assert parse_args([]).policy_fields == ("fleet",) and args.policy_fields == ("all",)
 
 
 def test_refuses_to_overwrite_a_run(tiny_residual_run):

@@ -5,12 +5,15 @@ from __future__ import annotations
 import csv
 import json
 
+import pytest
+
 
 def _eval_steps(run_dir):
     with open(run_dir / "evaluations.csv", newline="") as f:
         return [int(r["timesteps"]) for r in csv.DictReader(f)]
 
 
+@pytest.mark.slow
 def test_resume_continues_from_the_last_checkpoint(tmp_path, run_training):
     run_dir = tmp_path / "run"
     common = ["--action-mode", "residual", "--checkpoint-freq", "256", "--eval-freq", "256"]
@@ -20,12 +23,15 @@ def test_resume_continues_from_the_last_checkpoint(tmp_path, run_training):
     assert (run_dir / "checkpoints" / "ckpt_512_steps.zip").is_file()
     assert (run_dir / "checkpoints" / "ckpt_vecnormalize_512_steps.pkl").is_file()
 
-    proc = run_training(run_dir, *common, "--total-timesteps", "1024", "--resume")
+    # --eval-episodes is not a resume override: the run keeps its stored one (1), and its seeds
+    proc = run_training(run_dir, *common, "--total-timesteps", "1024", "--resume", "--eval-episodes", "2")
     assert "resuming" in proc.stderr and "ckpt_512_steps" in proc.stderr
 
     steps = _eval_steps(run_dir)
     assert steps[: len(first_steps)] == first_steps, "the first run's evaluations are kept"
-    assert max(steps) >= 1024 and 0 not in steps[len(first_steps) :], "the resumed run continues the step count"
+    assert max(steps) >= 1024 and min(steps[len(first_steps) :]) > 512, "the resumed run continues the step count"
+    with open(run_dir / "evaluations.csv", newline="") as f:
+        assert {r["episodes"] for r in csv.DictReader(f)} == {"1"}, "a resumed run evaluates on its own seeds"
     assert sorted((run_dir / "tb").iterdir()) == [run_dir / "tb" / "PPO_1"], "the resumed run logs into the same TensorBoard run"
     events = sorted((run_dir / "tb" / "PPO_1").glob("events.out.tfevents.*"))
     assert set(first_events) < set(events), "the first run's TensorBoard events are kept"
