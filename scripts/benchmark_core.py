@@ -18,45 +18,22 @@ This is a measurement, not a test: nothing here fails on a slow machine.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import os
-import platform
 import statistics
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from usv_formation_env import FleetSimulation, make_config
-
-
-def cpu_model() -> str:
-    """The CPU model name from /proc/cpuinfo (Linux), else what platform reports."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+from usv_formation_env.benchmark import machine_info as benchmark_machine_info
 
 
 def machine_info() -> dict[str, Any]:
-    """Where the figures came from."""
-    return {
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "platform": platform.platform(),
-        "cpu": cpu_model(),
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "thread_env": {
-            k: os.environ[k] for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS") if k in os.environ
-        },
-    }
+    """Where the figures came from: the benchmark command's machine record, numpy's version on top."""
+    info = benchmark_machine_info()
+    info["numpy"] = info["versions"]["numpy"]
+    return info
 
 
 def benchmark(scenario: str, batch_size: int, steps: int, repeats: int, warmup: int, backend: str) -> dict[str, Any]:
