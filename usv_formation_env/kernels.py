@@ -61,6 +61,31 @@ _rk4 = _compile(dynamics.vessel_rk4, vessel_derivative=_derivative)
 _control = _compile(control.course_speed_control, select=_select, wrap_angle=_wrap)
 _offset = _compile(obstacles.segment_offset, select=_select)
 _project = _compile(nsb.project)
+
+
+@_jit
+def _obstacle_offset(p_n, p_e, segments, orientation, b, o):
+    """Offset of p from the closest point of obstacle o of episode b, and whether p is inside it.
+
+    The loop of :func:`~usv_formation_env.obstacles.closest_obstacle_points` for one
+    vessel and one obstacle: the first closest segment wins ties, as ``np.argmin`` does;
+    inside means every edge of a convex polygon sees p on its inner side.
+    """
+    best = np.inf
+    off_n = 0.0
+    off_e = 0.0
+    inside = orientation[b, o] != 0.0
+    for k in range(segments.shape[2]):
+        seg = segments[b, o, k]
+        d_n, d_e, cross = _offset(p_n, p_e, seg[0, 0], seg[0, 1], seg[1, 0], seg[1, 1])
+        d2 = d_n * d_n + d_e * d_e
+        if d2 < best:
+            best, off_n, off_e = d2, d_n, d_e
+        if cross * orientation[b, o] <= 0.0:
+            inside = False
+    return off_n, off_e, inside
+
+
 _sequential = _compile(nsb.sequential_level, select=_select)
 _augmented = _compile(nsb.augmented_level, select=_select, project=_project)
 _pinv2 = _compile(geometry.pinv_sym2_entries, select=_select)
@@ -80,7 +105,7 @@ def _advance_loop(
     tau_sq, min_ves, min_obs,
 ):  # fmt: skip
     batch, n = eta.shape[0], eta.shape[1]
-    num_obs, num_seg = segments.shape[1], segments.shape[2]
+    num_obs = segments.shape[1]
     coef = to_fixed_tuple(coef_array, NUM_COEFFICIENTS)
     gains = to_fixed_tuple(gains_array, NUM_GAINS)
     for b in numba.prange(batch):
@@ -116,17 +141,8 @@ def _advance_loop(
                 for o in range(num_obs):
                     if not valid[b, o]:
                         continue
-                    best = np.inf
-                    inside = orientation[b, o] != 0.0
-                    for k in range(num_seg):
-                        d_n, d_e, cross = _offset(
-                            eta[b, i, 0], eta[b, i, 1], segments[b, o, k, 0, 0], segments[b, o, k, 0, 1],
-                            segments[b, o, k, 1, 0], segments[b, o, k, 1, 1],
-                        )  # fmt: skip
-                        best = min(best, d_n * d_n + d_e * d_e)
-                        if cross * orientation[b, o] <= 0.0:
-                            inside = False
-                    dist = np.sqrt(best)
+                    off_n, off_e, inside = _obstacle_offset(eta[b, i, 0], eta[b, i, 1], segments, orientation, b, o)
+                    dist = np.sqrt(off_n * off_n + off_e * off_e)
                     if inside:
                         dist = -dist
                     if dist < min_obs[b, i, o]:
@@ -185,7 +201,7 @@ def _nsb_loop(
     set_based = set_based_flag > 0.5
     augmented = augmented_flag > 0.5
     batch, n = positions.shape[0], positions.shape[1]
-    num_obs, num_seg = segments.shape[1], segments.shape[2]
+    num_obs = segments.shape[1]
     num_cand = num_obs + n
     for b in numba.prange(batch):
         cand_d = np.empty(num_cand)
@@ -224,24 +240,7 @@ def _nsb_loop(
             nom_e = v_b[b, 1] + v_f[b, i, 1]
             # Candidates: the closest point of every obstacle, then every other vessel.
             for o in range(num_obs):
-                best = np.inf
-                off_n = 0.0
-                off_e = 0.0
-                inside = orientation[b, o] != 0.0
-                for k in range(num_seg):
-                    d_n, d_e, cross = _offset(
-                        p_n,
-                        p_e,
-                        segments[b, o, k, 0, 0],
-                        segments[b, o, k, 0, 1],
-                        segments[b, o, k, 1, 0],
-                        segments[b, o, k, 1, 1],
-                    )
-                    d2 = d_n * d_n + d_e * d_e
-                    if d2 < best:
-                        best, off_n, off_e = d2, d_n, d_e
-                    if cross * orientation[b, o] <= 0.0:
-                        inside = False
+                off_n, off_e, inside = _obstacle_offset(p_n, p_e, segments, orientation, b, o)
                 norm = np.sqrt(off_n * off_n + off_e * off_e)
                 rn, re = (off_n / norm, off_e / norm) if norm > _UNIT_EPS else (1.0, 0.0)
                 cand_pn[o] = p_n - off_n
@@ -415,7 +414,7 @@ def _observation_loop(
     eta, nu, offsets, sigma_bd, sigma_dot_bd, nsb, has_nsb, segments, orientation, valid, k_v, k_o, low, high, out,
 ):  # fmt: skip
     batch, n = eta.shape[0], eta.shape[1]
-    num_obs, num_seg = segments.shape[1], segments.shape[2]
+    num_obs = segments.shape[1]
     m_v = min(k_v, n - 1)
     m_o = min(k_o, num_obs)
     for b in numba.prange(batch):
@@ -476,24 +475,7 @@ def _observation_loop(
                 col += 5
             # The k_o nearest obstacles: closest point of each, as closest_obstacle_points finds it.
             for o in range(num_obs):
-                best = np.inf
-                off_n = 0.0
-                off_e = 0.0
-                inside = orientation[b, o] != 0.0
-                for k in range(num_seg):
-                    d_n, d_e, cross = _offset(
-                        p_n,
-                        p_e,
-                        segments[b, o, k, 0, 0],
-                        segments[b, o, k, 0, 1],
-                        segments[b, o, k, 1, 0],
-                        segments[b, o, k, 1, 1],
-                    )
-                    d2 = d_n * d_n + d_e * d_e
-                    if d2 < best:
-                        best, off_n, off_e = d2, d_n, d_e
-                    if cross * orientation[b, o] <= 0.0:
-                        inside = False
+                off_n, off_e, inside = _obstacle_offset(p_n, p_e, segments, orientation, b, o)
                 norm = np.sqrt(off_n * off_n + off_e * off_e)
                 obs_d[o] = (-norm if inside else norm) if valid[b, o] else np.inf
                 obs_pn[o] = p_n - off_n
