@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -34,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from .config import ConfigError, config_to_dict
+from .config import ConfigError, config_to_dict, json_safe
 from .render import PlotDependencyError
 from .scenarios import SCENARIOS, make_config, world_sampler_for
 
@@ -89,17 +88,6 @@ def progress_reporter(description: str, stream: TextIO | None = None, unit: str 
             print(f"{description}: {step}/{total} {unit}s ({100 * step / max(total, 1):.0f} %)", file=stream, flush=True)
 
     yield report
-
-
-def _json_safe(value: Any) -> Any:
-    """Non-finite floats become None (JSON has no inf/NaN); tuples become lists."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    return value
 
 
 def _fmt(value: Any, unit: str = "", digits: int = 2) -> str:
@@ -174,7 +162,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
     metrics["timings_s"] = {"simulation": sim_seconds, **{key: f.seconds for key, f in files.items()}}
     metrics["config"] = config_to_dict(config)
     metrics_path = out / "metrics.json"
-    metrics_path.write_text(json.dumps(_json_safe(metrics), indent=2, allow_nan=False) + "\n")
+    metrics_path.write_text(json.dumps(json_safe(metrics), indent=2, allow_nan=False) + "\n")
 
     n_steps = len(record.time) - 1
     print(
@@ -246,7 +234,7 @@ def run_check(args: argparse.Namespace) -> int:
             "passed": passed,
             "episodes": results,
         }
-        args.json.write_text(json.dumps(_json_safe(payload), indent=2, allow_nan=False) + "\n")
+        args.json.write_text(json.dumps(json_safe(payload), indent=2, allow_nan=False) + "\n")
     return 0 if passed else 1
 
 
@@ -370,7 +358,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
     report = _run(plan, log=lambda line: print(line, flush=True))
     report["command"] = "usv-formation benchmark" + (" --quick" if args.quick else "")
     if args.json is not None:
-        write_json(_json_safe(report), args.json)
+        write_json(json_safe(report), args.json)
         print(f"wrote {args.json}")
     return 0
 

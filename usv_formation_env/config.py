@@ -40,6 +40,7 @@ __all__ = [
     "VesselConfig",
     "config_from_dict",
     "config_to_dict",
+    "json_safe",
     "obstacle_from_dict",
     "paper_controller",
 ]
@@ -624,6 +625,17 @@ def config_from_dict(data: Mapping[str, Any], base: FleetConfig | None = None) -
         else:
             changes[key] = value
     return dataclasses.replace(base, **changes)
+
+
+def json_safe(value: Any) -> Any:
+    """Plain data for ``json.dumps(..., allow_nan=False)``: non-finite floats become None, tuples lists."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    return value
 
 
 def config_to_dict(config: FleetConfig) -> dict[str, Any]:

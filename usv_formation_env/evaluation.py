@@ -89,7 +89,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .config import ConfigError
+from .config import ConfigError, json_safe
 
 if TYPE_CHECKING:
     from .env.parallel import UsvFormationEnv
@@ -381,7 +381,7 @@ class EvaluationResult:
 
     def write_json(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(_json_safe(self.to_json()), indent=2, allow_nan=False) + "\n")
+        path.write_text(json.dumps(json_safe(self.to_json()), indent=2, allow_nan=False) + "\n")
 
     def write_csv(self, path: Path) -> None:
         """One row per episode: scenario, policy, seed and every metric."""
@@ -460,16 +460,6 @@ def _format_cell(stat: Mapping[str, Any], digits: int) -> str:
     if lo is None:
         return mean
     return f"{mean} [{lo:.{digits}f}, {hi:.{digits}f}]"
-
-
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    return value
 
 
 def evaluate(
