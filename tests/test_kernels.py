@@ -113,3 +113,26 @@ def test_nsb_guidance_agrees(guidance):
             assert np.array_equal(getattr(ta, name), getattr(tb, name)), name
         for name in ("distance", "r_hat", "point"):
             np.testing.assert_allclose(getattr(tb, name), getattr(ta, name), rtol=1e-12, atol=1e-12, err_msg=name)
+
+
+def test_compiled_loop_caches_are_stamped_with_the_inlined_sources(tmp_path):
+    """Loops are cached apart per compile option, and an edit of an inlined module (dynamics.py, ...) recompiles."""
+    from usv_formation_env import kernels
+
+    loops = ("_serial", "_parallel", "_nsb_serial", "_nsb_parallel", "_observation_serial", "_observation_parallel")
+    caches = [getattr(kernels, name)._cache for name in (*loops, "_score_serial", "_score_parallel")]
+    for cache in caches:
+        assert cache._cache_file._source_stamp[1] == kernels.SOURCE_FINGERPRINT
+    # A serial and a parallel version never share cache entries.
+    assert len({cache._cache_file._index_path for cache in caches}) == len(caches)
+    names = {path.name for path in kernels.INLINED_SOURCES}
+    assert {"kernels.py", "dynamics.py", "control.py", "obstacles.py", "nsb.py", "observation.py"} <= names
+    copies = []
+    for k, path in enumerate(kernels.INLINED_SOURCES):
+        copy = tmp_path / f"{k}_{path.name}"
+        copy.write_bytes(path.read_bytes())
+        copies.append(copy)
+    assert kernels.source_fingerprint(copies) == kernels.SOURCE_FINGERPRINT
+    dynamics_copy = next(c for c in copies if c.name.endswith("_dynamics.py"))
+    dynamics_copy.write_bytes(dynamics_copy.read_bytes() + b"# edited\n")
+    assert kernels.source_fingerprint(copies) != kernels.SOURCE_FINGERPRINT

@@ -14,14 +14,17 @@ only when a simulation uses ``backend="numba"`` (or ``"auto"`` with numba instal
 from __future__ import annotations
 
 import functools
+import hashlib
+import sys
 import types
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from pathlib import Path
 
 import numba
 import numpy as np
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
-from . import control, dynamics, geometry, metrics, observation, obstacles
+from . import control, dynamics, geometry, metrics, observation, obstacles, reward
 from .guidance import nsb
 from .metrics import EpisodeTally
 from .reward import REWARD_TERMS, RewardOutput
@@ -42,6 +45,47 @@ def _select_scalar(condition, if_true, if_false):
 
 
 _jit = numba.njit(cache=True, fastmath=False, inline="always")
+
+
+def source_fingerprint(files: Iterable[Path]) -> str:
+    """A short hash of the bytes of ``files``."""
+    digest = hashlib.sha256()
+    for path in files:
+        digest.update(Path(path).read_bytes())
+    return digest.hexdigest()[:16]
+
+
+INLINED_SOURCES = tuple(
+    Path(module.__file__)
+    for module in (sys.modules[__name__], control, dynamics, geometry, metrics, nsb, observation, obstacles, reward)
+)
+"""This module and every module whose functions the compiled loops inline."""
+SOURCE_FINGERPRINT = source_fingerprint(INLINED_SOURCES)
+"""Part of every compiled loop's cache stamp (see :func:`_loop_pair`)."""
+
+
+def _loop_pair(loop: Callable) -> tuple[Callable, Callable]:
+    """The serial and the parallel (prange) compiled versions of ``loop``, cached on disk.
+
+    Two pitfalls of numba's cache are avoided here (``tests/test_kernels.py`` checks both,
+    as they rely on private attributes of numba's cache):
+
+    - The cache is keyed by the function's name, line, bytecode and argument types, not by
+      the compile options: the serial and the parallel version of one function would
+      share entries, and the parallel dispatcher would load (and run) the serial machine
+      code. The parallel version is compiled from a copy with its own name.
+    - numba invalidates a cached function when its own source file changes, not when a
+      function it inlines changes: after an edit of, say, ``dynamics.py`` it would load the
+      loop compiled from the old physics. Adding :data:`SOURCE_FINGERPRINT` to the stamp
+      that numba compares on loading makes an edit of any inlined module recompile.
+    """
+    parallel_copy = types.FunctionType(loop.__code__, loop.__globals__, loop.__name__ + "_parallel")
+    parallel_copy.__qualname__ = loop.__qualname__ + "_parallel"
+    pair = numba.njit(cache=True)(loop), numba.njit(cache=True, parallel=True)(parallel_copy)
+    for dispatcher in pair:
+        cache_file = dispatcher._cache._cache_file
+        cache_file._source_stamp = (cache_file._source_stamp, SOURCE_FINGERPRINT)
+    return pair
 
 
 def _compile(func: Callable, **replace: Callable) -> Callable:
@@ -113,12 +157,17 @@ def _advance_loop(
         w_e = current[b, 1]
         for _ in range(control_steps):
             for i in range(n):
+                # The state is loaded once, before the controller's stores: the compiler
+                # can then share cos(psi) and sin(psi) between the controller and the
+                # first RK4 stage.
+                x0, x1, x2 = eta[b, i, 0], eta[b, i, 1], eta[b, i, 2]
+                x3, x4, x5 = nu[b, i, 0], nu[b, i, 1], nu[b, i, 2]
                 if thrust:
                     tau1 = command[b, i, 0]
                     tau3 = command[b, i, 1]
                 else:
                     tau1, tau3, s_int, y_int, c_cmd = _control(
-                        gains, eta[b, i, 2], nu[b, i, 0], nu[b, i, 1], nu[b, i, 2], command[b, i, 0], command[b, i, 1],
+                        gains, x2, x3, x4, x5, command[b, i, 0], command[b, i, 1],
                         surge_int[b, i], yaw_int[b, i], course_cmd[b, i], control_dt,
                     )  # fmt: skip
                     surge_int[b, i] = s_int
@@ -126,31 +175,38 @@ def _advance_loop(
                     course_cmd[b, i] = c_cmd
                 tau_sq[b, i, 0] += tau1 * tau1
                 tau_sq[b, i, 1] += tau3 * tau3
-                x0, x1, x2 = eta[b, i, 0], eta[b, i, 1], eta[b, i, 2]
-                x3, x4, x5 = nu[b, i, 0], nu[b, i, 1], nu[b, i, 2]
                 for _p in range(physics_steps):
                     x0, x1, x2, x3, x4, x5 = _rk4(coef, x0, x1, x2, x3, x4, x5, tau1, tau3, w_n, w_e, dt)
                 eta[b, i, 0], eta[b, i, 1], eta[b, i, 2] = x0, x1, x2
                 nu[b, i, 0], nu[b, i, 1], nu[b, i, 2] = x3, x4, x5
+            # Closest approaches, tracked as (signed) squared distances: the square root of
+            # the smallest square is the smallest distance, taken once per guidance step.
             for i in range(n):
                 for j in range(i + 1, n):
-                    dist = np.hypot(eta[b, i, 0] - eta[b, j, 0], eta[b, i, 1] - eta[b, j, 1])
-                    if dist < min_ves[b, i, j]:
-                        min_ves[b, i, j] = dist
-                        min_ves[b, j, i] = dist
+                    d_n = eta[b, i, 0] - eta[b, j, 0]
+                    d_e = eta[b, i, 1] - eta[b, j, 1]
+                    dist_sq = d_n * d_n + d_e * d_e
+                    if dist_sq < min_ves[b, i, j]:
+                        min_ves[b, i, j] = dist_sq
+                        min_ves[b, j, i] = dist_sq
                 for o in range(num_obs):
                     if not valid[b, o]:
                         continue
                     off_n, off_e, inside = _obstacle_offset(eta[b, i, 0], eta[b, i, 1], segments, orientation, b, o)
-                    dist = np.sqrt(off_n * off_n + off_e * off_e)
+                    dist_sq = off_n * off_n + off_e * off_e
                     if inside:
-                        dist = -dist
-                    if dist < min_obs[b, i, o]:
-                        min_obs[b, i, o] = dist
+                        dist_sq = -dist_sq
+                    if dist_sq < min_obs[b, i, o]:
+                        min_obs[b, i, o] = dist_sq
+        for i in range(n):
+            for j in range(n):
+                min_ves[b, i, j] = np.sqrt(min_ves[b, i, j])
+            for o in range(num_obs):
+                d_sq = min_obs[b, i, o]
+                min_obs[b, i, o] = -np.sqrt(-d_sq) if d_sq < 0.0 else np.sqrt(d_sq)
 
 
-_serial = numba.njit(cache=True)(_advance_loop)
-_parallel = numba.njit(cache=True, parallel=True)(_advance_loop)
+_serial, _parallel = _loop_pair(_advance_loop)
 
 
 def advance_kernel(
@@ -364,8 +420,7 @@ def _nsb_loop(
                 velocity[b, i, 1] = acc[i, 1] + vb_e + f_e - cb_e
 
 
-_nsb_serial = numba.njit(cache=True)(_nsb_loop)
-_nsb_parallel = numba.njit(cache=True, parallel=True)(_nsb_loop)
+_nsb_serial, _nsb_parallel = _loop_pair(_nsb_loop)
 
 
 def nsb_kernel(
@@ -455,7 +510,9 @@ def _observation_loop(
             col = 11
             # The k_v nearest other vessels, ties to the lower index (a stable sort).
             for j in range(n):
-                dist[j] = np.inf if j == i else np.hypot(eta[b, j, 0] - p_n, eta[b, j, 1] - p_e)
+                d_n = eta[b, j, 0] - p_n
+                d_e = eta[b, j, 1] - p_e
+                dist[j] = np.inf if j == i else d_n * d_n + d_e * d_e  # squared: a sort key
                 taken_v[j] = False
             for slot in range(k_v):
                 if slot < m_v:
@@ -503,8 +560,7 @@ def _observation_loop(
                 out[b, i, f] = np.float32(min(max(values[f], low[f]), high[f]))
 
 
-_observation_serial = numba.njit(cache=True)(_observation_loop)
-_observation_parallel = numba.njit(cache=True, parallel=True)(_observation_loop)
+_observation_serial, _observation_parallel = _loop_pair(_observation_loop)
 
 
 def observation_kernel(layout, env, field, state, sigma_bd, sigma_dot_bd, nsb_velocity) -> np.ndarray:
@@ -599,8 +655,7 @@ def _score_loop(
         effort_sum[b] += effort[b]
 
 
-_score_serial = numba.njit(cache=True)(_score_loop)
-_score_parallel = numba.njit(cache=True, parallel=True)(_score_loop)
+_score_serial, _score_parallel = _loop_pair(_score_loop)
 
 
 @functools.lru_cache(maxsize=64)

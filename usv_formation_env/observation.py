@@ -224,7 +224,7 @@ def build_observations(
     k_v = env.k_nearest_vessels
     if k_v:
         rel = positions[:, None, :, :] - positions[:, :, None, :]  # [b, i, j] = p_j - p_i
-        dist = np.where(np.eye(n, dtype=bool), np.inf, np.hypot(rel[..., 0], rel[..., 1]))
+        dist = np.where(np.eye(n, dtype=bool), np.inf, rel[..., 0] ** 2 + rel[..., 1] ** 2)  # squared: a sort key
         order = np.argsort(dist, axis=-1, kind="stable")[..., : min(k_v, n - 1)]
         velocity = _ned_velocity(state)
         rel_vel = velocity[:, None, :, :] - velocity[:, :, None, :]
