@@ -19,7 +19,7 @@ from .control import ControllerState, controller_gains, initial_controller_state
 from .dynamics import VesselModel, rk4_step
 from .geometry import unit_or_default
 from .guidance.nsb import GuidanceOutput, ObstacleTasks, nsb_velocity
-from .guidance.tasks import assign_slots, quintic_path
+from .guidance.tasks import assign_slots_batched, quintic_path
 from .obstacles import closest_obstacle_points
 from .world import World
 
@@ -260,30 +260,36 @@ class FleetSimulation:
         slots only if it lowers their summed squared distance by more than
         ``reassign_hysteresis`` (paper: "an optimization algorithm that takes care of
         the instantaneous configuration"; the hysteresis keeps sigma_dot_f,d = 0 between
-        rare jumps).
+        rare jumps). All the episodes in ``which`` are solved in one
+        :func:`~usv_formation_env.guidance.tasks.assign_slots_batched` call.
         """
         guidance = self.config.guidance
         offsets = state.offsets.copy()
         angles = state.formation_angle.copy()
         assigned = state.assignment_time.copy()
-        rel_all = state.positions - state.positions.mean(axis=1, keepdims=True)
-        sector = 2.0 * np.pi / self.n_vessels
-        for b in np.flatnonzero(which):
-            rel = rel_all[b]
-            template = self.world.template[b]
-            if self.world.rotate_formation:
-                if full_search:
-                    candidates = angles[b] + sector * np.arange(guidance.rotation_samples) / guidance.rotation_samples
-                else:
-                    candidates = np.array([angles[b]])
+        episodes = np.flatnonzero(which)
+        if episodes.size == 0:
+            return replace(state, offsets=offsets, formation_angle=angles, assignment_time=assigned)
+        positions = state.positions[episodes]
+        rel = positions - positions.mean(axis=1, keepdims=True)
+        if self.world.rotate_formation:
+            if full_search:
+                samples = guidance.rotation_samples
+                sector = 2.0 * np.pi / self.n_vessels
+                candidates = angles[episodes, None] + sector * np.arange(samples) / samples
             else:
-                candidates = np.array([self.world.path_angle[b]])
-            new_offsets, new_angle, new_cost = assign_slots(rel, template, candidates, self.world.rotate_formation)
-            if not full_search:
-                diff = rel - offsets[b]
-                if new_cost >= (1.0 - guidance.reassign_hysteresis) * float(np.sum(diff * diff)):
-                    continue
-            offsets[b], angles[b], assigned[b] = new_offsets, new_angle, state.time[b]
+                candidates = angles[episodes, None]
+        else:
+            candidates = self.world.path_angle[episodes, None]
+        new_offsets, new_angle, new_cost = assign_slots_batched(
+            rel, self.world.template[episodes], candidates, self.world.rotate_formation
+        )
+        if not full_search:
+            diff = rel - offsets[episodes]
+            current_cost = (diff * diff).reshape(len(episodes), -1).sum(axis=-1)
+            better = new_cost < (1.0 - guidance.reassign_hysteresis) * current_cost
+            episodes, new_offsets, new_angle = episodes[better], new_offsets[better], new_angle[better]
+        offsets[episodes], angles[episodes], assigned[episodes] = new_offsets, new_angle, state.time[episodes]
         return replace(state, offsets=offsets, formation_angle=angles, assignment_time=assigned)
 
     # -------------------------------------------------------------- guidance
