@@ -33,6 +33,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy import arctan2, cos, sin  # by bare name: the kernels bind them to usv_formation_env.vecmath's
 
 from .config import ControllerConfig
 from .geometry import select, wrap_angle
@@ -104,22 +105,22 @@ def course_speed_control(gains, psi, u, v, r, cmd_n, cmd_e, surge_int, yaw_int, 
     # weight ramps from 0 at u = threshold to 1 at u = 2 threshold so that the measured
     # course is continuous. Drifting sideways or astern, the yaw loop steers the heading.
     weight = np.minimum(np.maximum(u / threshold - 1.0, 0.0), 1.0)
-    course = psi + weight * np.arctan2(v, select(u > 0.0, u, 1.0))
+    course = psi + weight * arctan2(v, select(u > 0.0, u, 1.0))
 
     speed_cmd = np.sqrt(cmd_n * cmd_n + cmd_e * cmd_e)
     # Course lead: steer along v_NSB + k_v (v_NSB - p_dot), p_dot the velocity over ground.
     # Below lead_speed the gain shrinks with the command, so that the lead's effect on the
     # course angle stays bounded (k_v / lead_speed) as the command vanishes.
-    c = np.cos(psi)
-    s = np.sin(psi)
+    c = cos(psi)
+    s = sin(psi)
     k_v = lead * np.minimum(speed_cmd / lead_speed, 1.0)
     steer_n = cmd_n + k_v * (cmd_n - (c * u - s * v))
     steer_e = cmd_e + k_v * (cmd_e - (s * u + c * v))
     defined = (speed_cmd > cmd_threshold) & (steer_n * steer_n + steer_e * steer_e > cmd_threshold * cmd_threshold)
-    course_cmd = select(defined, np.arctan2(steer_e, steer_n), course_held)
+    course_cmd = select(defined, arctan2(steer_e, steer_n), course_held)
 
     error = wrap_angle(course_cmd - course)
-    speed_error = speed_cmd * 0.5 * (1.0 + np.cos(error)) - speed_fb
+    speed_error = speed_cmd * 0.5 * (1.0 + cos(error)) - speed_fb
     surge_int = np.minimum(np.maximum(surge_int + dt * speed_error, -surge_lim), surge_lim)
     yaw_int = np.minimum(np.maximum(yaw_int + dt * error, -yaw_lim), yaw_lim)
     tau1 = np.minimum(np.maximum(k_p1 * speed_error + k_i1 * surge_int, -max_tau1), max_tau1)

@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy import cos, sin
 
 from .config import VesselConfig
 
@@ -68,8 +69,10 @@ def vessel_derivative(coef, psi, u, v, r, tau1, tau3, w_n, w_e):
         (n_dot, e_dot, psi_dot, u_dot, v_dot, r_dot).
     """
     mi00, mi11, mi12, mi21, mi22, a00, a11, a12, a21, a22 = coef
-    c = np.cos(psi)
-    s = np.sin(psi)
+    # cos and sin by bare name: the compiled kernels bind them to the vectorisable
+    # versions of :mod:`usv_formation_env.vecmath`.
+    c = cos(psi)
+    s = sin(psi)
     # R(psi)^T w: the NED force seen in the body frame (no yaw moment).
     f_u = c * w_n + s * w_e
     f_v = c * w_e - s * w_n

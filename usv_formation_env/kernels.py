@@ -3,12 +3,20 @@
 One guidance step holds the command for ``control_steps`` maneuvering-control steps,
 each integrated by ``physics_steps`` RK4 steps, and tracks the closest distances at
 every control step. :meth:`FleetSimulation.step` runs that loop in numpy over the whole
-batch; this module compiles the same loop with numba, per episode and vessel, from the
-*same* elementwise functions (:func:`~usv_formation_env.dynamics.vessel_rk4`,
+batch; this module compiles the same loop with numba, per episode, from the *same*
+elementwise functions (:func:`~usv_formation_env.dynamics.vessel_rk4`,
 :func:`~usv_formation_env.control.course_speed_control`,
 :func:`~usv_formation_env.obstacles.segment_offset`): only the loops are written here,
-no physics or control law. Importing this module imports numba; the core imports it
-only when a simulation uses ``backend="numba"`` (or ``"auto"`` with numba installed).
+no physics or control law. Two choices make the loops fast:
+
+- the trigonometry of those functions is bound to :mod:`usv_formation_env.vecmath`
+  (arithmetic, not C library calls), and each episode's vessels are held column-wise in
+  a small work array, so that the loops over vessels compile to SIMD instructions
+  (``tests/test_vecmath.py`` checks that no libm call is left in the loop);
+- batches of at least :data:`PARALLEL_MIN_BATCH` episodes run on all cores (prange).
+
+Importing this module imports numba; the core imports it only when a simulation uses
+``backend="numba"`` (or ``"auto"`` with numba installed).
 """
 
 from __future__ import annotations
@@ -24,7 +32,7 @@ import numba
 import numpy as np
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
-from . import control, dynamics, geometry, metrics, observation, obstacles, reward
+from . import control, dynamics, geometry, metrics, observation, obstacles, reward, vecmath
 from .guidance import nsb
 from .metrics import EpisodeTally
 from .reward import REWARD_TERMS, RewardOutput
@@ -44,7 +52,9 @@ def _select_scalar(condition, if_true, if_false):
     return if_true if condition else if_false
 
 
-_jit = numba.njit(cache=True, fastmath=False, inline="always")
+# error_model="numpy": a float division by zero gives inf or nan, as in the numpy backend (and as
+# numba's parallel loops do anyway), rather than raising; it also lets the serial loops vectorise.
+_jit = numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
 
 
 def source_fingerprint(files: Iterable[Path]) -> str:
@@ -57,7 +67,7 @@ def source_fingerprint(files: Iterable[Path]) -> str:
 
 INLINED_SOURCES = tuple(
     Path(module.__file__)
-    for module in (sys.modules[__name__], control, dynamics, geometry, metrics, nsb, observation, obstacles, reward)
+    for module in (sys.modules[__name__], control, dynamics, geometry, metrics, nsb, observation, obstacles, reward, vecmath)
 )
 """This module and every module whose functions the compiled loops inline."""
 SOURCE_FINGERPRINT = source_fingerprint(INLINED_SOURCES)
@@ -81,7 +91,8 @@ def _loop_pair(loop: Callable) -> tuple[Callable, Callable]:
     """
     parallel_copy = types.FunctionType(loop.__code__, loop.__globals__, loop.__name__ + "_parallel")
     parallel_copy.__qualname__ = loop.__qualname__ + "_parallel"
-    pair = numba.njit(cache=True)(loop), numba.njit(cache=True, parallel=True)(parallel_copy)
+    options = {"cache": True, "error_model": "numpy"}  # as _jit
+    pair = numba.njit(**options)(loop), numba.njit(parallel=True, **options)(parallel_copy)
     for dispatcher in pair:
         cache_file = dispatcher._cache._cache_file
         cache_file._source_stamp = (cache_file._source_stamp, SOURCE_FINGERPRINT)
@@ -100,9 +111,13 @@ def _compile(func: Callable, **replace: Callable) -> Callable:
 
 _select = _jit(_select_scalar)
 _wrap = _compile(geometry.wrap_angle)
-_derivative = _compile(dynamics.vessel_derivative)
+_sin_cos = _compile(vecmath.sin_cos)
+_sin = _compile(vecmath.sin, sin_cos=_sin_cos)
+_cos = _compile(vecmath.cos, sin_cos=_sin_cos)
+_arctan2 = _compile(vecmath.arctan2, select=_select)
+_derivative = _compile(dynamics.vessel_derivative, cos=_cos, sin=_sin)
 _rk4 = _compile(dynamics.vessel_rk4, vessel_derivative=_derivative)
-_control = _compile(control.course_speed_control, select=_select, wrap_angle=_wrap)
+_control = _compile(control.course_speed_control, select=_select, wrap_angle=_wrap, cos=_cos, sin=_sin, arctan2=_arctan2)
 _offset = _compile(obstacles.segment_offset, select=_select)
 _project = _compile(nsb.project)
 
@@ -143,6 +158,11 @@ NUM_NSB_PARAMS = 8
 _GROUP_OFFSET = nsb._GROUP_OFFSET
 
 
+# Rows of the per-episode work array of _advance_loop (one column per vessel).
+_N, _E, _PSI, _U, _V, _R, _SURGE_INT, _YAW_INT, _COURSE, _CMD_N, _CMD_E, _TAU1, _TAU3, _TAU1_SQ, _TAU3_SQ = range(15)
+_WORK_ROWS = 15
+
+
 def _advance_loop(
     eta, nu, surge_int, yaw_int, course_cmd, command, thrust, coef_array, gains_array, current,
     segments, orientation, valid, control_steps, physics_steps, dt, control_dt,
@@ -155,54 +175,65 @@ def _advance_loop(
     for b in numba.prange(batch):
         w_n = current[b, 0]
         w_e = current[b, 1]
-        for _ in range(control_steps):
-            for i in range(n):
-                # The state is loaded once, before the controller's stores: the compiler
-                # can then share cos(psi) and sin(psi) between the controller and the
-                # first RK4 stage.
-                x0, x1, x2 = eta[b, i, 0], eta[b, i, 1], eta[b, i, 2]
-                x3, x4, x5 = nu[b, i, 0], nu[b, i, 1], nu[b, i, 2]
-                if thrust:
-                    tau1 = command[b, i, 0]
-                    tau3 = command[b, i, 1]
-                else:
-                    tau1, tau3, s_int, y_int, c_cmd = _control(
-                        gains, x2, x3, x4, x5, command[b, i, 0], command[b, i, 1],
-                        surge_int[b, i], yaw_int[b, i], course_cmd[b, i], control_dt,
-                    )  # fmt: skip
-                    surge_int[b, i] = s_int
-                    yaw_int[b, i] = y_int
-                    course_cmd[b, i] = c_cmd
-                tau_sq[b, i, 0] += tau1 * tau1
-                tau_sq[b, i, 1] += tau3 * tau3
-                for _p in range(physics_steps):
-                    x0, x1, x2, x3, x4, x5 = _rk4(coef, x0, x1, x2, x3, x4, x5, tau1, tau3, w_n, w_e, dt)
-                eta[b, i, 0], eta[b, i, 1], eta[b, i, 2] = x0, x1, x2
-                nu[b, i, 0], nu[b, i, 1], nu[b, i, 2] = x3, x4, x5
-            # Closest approaches, tracked as (signed) squared distances: the square root of
-            # the smallest square is the smallest distance, taken once per guidance step.
-            for i in range(n):
-                for j in range(i + 1, n):
-                    d_n = eta[b, i, 0] - eta[b, j, 0]
-                    d_e = eta[b, i, 1] - eta[b, j, 1]
-                    dist_sq = d_n * d_n + d_e * d_e
-                    if dist_sq < min_ves[b, i, j]:
-                        min_ves[b, i, j] = dist_sq
-                        min_ves[b, j, i] = dist_sq
-                for o in range(num_obs):
-                    if not valid[b, o]:
-                        continue
-                    off_n, off_e, inside = _obstacle_offset(eta[b, i, 0], eta[b, i, 1], segments, orientation, b, o)
-                    dist_sq = off_n * off_n + off_e * off_e
-                    if inside:
-                        dist_sq = -dist_sq
-                    if dist_sq < min_obs[b, i, o]:
-                        min_obs[b, i, o] = dist_sq
+        # One row per quantity, one column per vessel: each loop over the vessels below
+        # reads and writes consecutive memory, runs the same branch-free arithmetic (the
+        # trigonometry of usv_formation_env.vecmath) and compiles to SIMD instructions.
+        x = np.empty((_WORK_ROWS, n))
         for i in range(n):
+            x[_N, i], x[_E, i], x[_PSI, i] = eta[b, i, 0], eta[b, i, 1], eta[b, i, 2]
+            x[_U, i], x[_V, i], x[_R, i] = nu[b, i, 0], nu[b, i, 1], nu[b, i, 2]
+            x[_SURGE_INT, i], x[_YAW_INT, i], x[_COURSE, i] = surge_int[b, i], yaw_int[b, i], course_cmd[b, i]
+            x[_CMD_N, i], x[_CMD_E, i] = command[b, i, 0], command[b, i, 1]
+            x[_TAU1_SQ, i] = 0.0
+            x[_TAU3_SQ, i] = 0.0
+        # Closest approaches, tracked as (signed) squared distances: the square root of the
+        # smallest square is the smallest distance, taken once per guidance step.
+        ves_sq = np.full((n, n), np.inf)
+        obs_sq = np.full((n, num_obs), np.inf)
+        for _ in range(control_steps):
+            if thrust:
+                for i in range(n):
+                    x[_TAU1, i] = x[_CMD_N, i]
+                    x[_TAU3, i] = x[_CMD_E, i]
+            else:
+                for i in range(n):
+                    x[_TAU1, i], x[_TAU3, i], x[_SURGE_INT, i], x[_YAW_INT, i], x[_COURSE, i] = _control(
+                        gains, x[_PSI, i], x[_U, i], x[_V, i], x[_R, i], x[_CMD_N, i], x[_CMD_E, i],
+                        x[_SURGE_INT, i], x[_YAW_INT, i], x[_COURSE, i], control_dt,
+                    )  # fmt: skip
+            for i in range(n):
+                x[_TAU1_SQ, i] += x[_TAU1, i] * x[_TAU1, i]
+                x[_TAU3_SQ, i] += x[_TAU3, i] * x[_TAU3, i]
+            for _p in range(physics_steps):
+                for i in range(n):
+                    x[_N, i], x[_E, i], x[_PSI, i], x[_U, i], x[_V, i], x[_R, i] = _rk4(
+                        coef, x[_N, i], x[_E, i], x[_PSI, i], x[_U, i], x[_V, i], x[_R, i],
+                        x[_TAU1, i], x[_TAU3, i], w_n, w_e, dt,
+                    )  # fmt: skip
+            for i in range(n):
+                for j in range(n):
+                    d_n = x[_N, j] - x[_N, i]
+                    d_e = x[_E, j] - x[_E, i]
+                    dist_sq = d_n * d_n + d_e * d_e
+                    ves_sq[i, j] = dist_sq if dist_sq < ves_sq[i, j] else ves_sq[i, j]
+                for o in range(num_obs):
+                    if valid[b, o]:
+                        off_n, off_e, inside = _obstacle_offset(x[_N, i], x[_E, i], segments, orientation, b, o)
+                        dist_sq = off_n * off_n + off_e * off_e
+                        if inside:
+                            dist_sq = -dist_sq
+                        if dist_sq < obs_sq[i, o]:
+                            obs_sq[i, o] = dist_sq
+        for i in range(n):
+            eta[b, i, 0], eta[b, i, 1], eta[b, i, 2] = x[_N, i], x[_E, i], x[_PSI, i]
+            nu[b, i, 0], nu[b, i, 1], nu[b, i, 2] = x[_U, i], x[_V, i], x[_R, i]
+            surge_int[b, i], yaw_int[b, i], course_cmd[b, i] = x[_SURGE_INT, i], x[_YAW_INT, i], x[_COURSE, i]
+            tau_sq[b, i, 0] = x[_TAU1_SQ, i]
+            tau_sq[b, i, 1] = x[_TAU3_SQ, i]
             for j in range(n):
-                min_ves[b, i, j] = np.sqrt(min_ves[b, i, j])
+                min_ves[b, i, j] = np.inf if j == i else np.sqrt(ves_sq[i, j])
             for o in range(num_obs):
-                d_sq = min_obs[b, i, o]
+                d_sq = obs_sq[i, o]
                 min_obs[b, i, o] = -np.sqrt(-d_sq) if d_sq < 0.0 else np.sqrt(d_sq)
 
 
@@ -236,9 +267,9 @@ def advance_kernel(
     tuples of :attr:`VesselModel.coefficients` and :func:`controller_gains` as float64 arrays.
     """
     batch, n = eta.shape[:2]
-    tau_sq = np.zeros((batch, n, 2))
-    min_ves = np.full((batch, n, n), np.inf)
-    min_obs = np.full((batch, n, segments.shape[1]), np.inf)
+    tau_sq = np.empty((batch, n, 2))  # the loop writes every entry
+    min_ves = np.empty((batch, n, n))
+    min_obs = np.empty((batch, n, segments.shape[1]))
     loop = _parallel if batch >= PARALLEL_MIN_BATCH else _serial
     loop(
         eta, nu, surge_int, yaw_int, course_cmd, command, thrust, coef, gains, current,
