@@ -31,10 +31,10 @@ def velocity_to_action(velocity: np.ndarray, velocity_scale: float) -> np.ndarra
     when that exceeds ``velocity_scale`` (m/s).
     """
     scaled = np.asarray(velocity, dtype=float) / velocity_scale
-    peak = np.max(np.abs(scaled), axis=-1, keepdims=True)
-    scaled = np.where(peak > 1.0, scaled / np.where(peak > 1.0, peak, 1.0), scaled)
-    action = np.clip(scaled.astype(np.float32), np.float32(-1.0), np.float32(1.0))
-    return action + np.float32(0.0)  # -0.0 -> +0.0: see the module docstring
+    # Dividing by 1.0 where the peak is within the box changes no value; after the
+    # division every component lies in [-1, 1], and so does its float32 rounding.
+    scaled /= np.maximum(np.abs(scaled).max(axis=-1, keepdims=True), 1.0)
+    return scaled.astype(np.float32) + np.float32(0.0)  # -0.0 -> +0.0: see the module docstring
 
 
 def action_to_velocity(action: np.ndarray, velocity_scale: float) -> np.ndarray:
