@@ -114,3 +114,28 @@ def test_benchmark_script_quick_mode(tmp_path):
         ("numba", 64),
     ]
     assert all(r["vessel_s_per_wall_s_median"] > 0 for r in data["results"])
+
+
+def test_config_overrides_reach_the_mission_and_bad_ones_name_the_field():
+    from usv_formation_env import make_config
+    from usv_formation_env.cli import apply_overrides
+    from usv_formation_env.config import ConfigError
+
+    base = make_config("paper2006")
+    config = apply_overrides(base, ["guidance.activation=set_based", "n_vessels=12", "controller.k_p3=30.5"])
+    assert (config.guidance.activation, config.n_vessels, config.controller.k_p3) == ("set_based", 12, 30.5)
+    assert config.guidance.priority_rule == base.guidance.priority_rule  # the rest untouched
+    assert apply_overrides(base, []) is base
+    for bad, field in [("guidance.bogus=1", "bogus"), ("nokey", "KEY=VALUE"), ("guidance.activation=nonsense", "activation")]:
+        with pytest.raises(ConfigError, match=field):
+            apply_overrides(base, [bad])
+
+
+def test_check_with_overrides_records_them(tmp_path):
+    out = tmp_path / "check.json"
+    result = run_cli("check", "--seeds", "1", "--set", "guidance.activation=set_based", "--json", str(out))
+    assert result.returncode == 0, result.stdout + result.stderr
+    payload = json.loads(out.read_text())
+    assert payload["overrides"] == ["guidance.activation=set_based"] and payload["passed"] is True
+    bad = run_cli("check", "--seeds", "1", "--set", "guidance.activation=nonsense")
+    assert bad.returncode == 2 and "activation" in bad.stderr

@@ -5,10 +5,11 @@ Commands:
 - ``reproduce --out DIR [--seed S] [--scenario NAME] [--no-animation] [--max-time T]``:
   runs the scenario (default: the paper's case study ``paper2006``) under NSB guidance
   and writes the paper's Figs. 3-7 as PNG, ``mission.gif`` and ``metrics.json`` into DIR.
-- ``check [--scenario NAME] [--seeds N] [--first-seed S] [--json PATH]``: runs N seeds
-  in one batch and applies the acceptance checks of :mod:`usv_formation_env.acceptance`;
-  exit status 1 if any seed fails one. A procedural scenario runs seed by seed, each
-  in the world the env draws for that seed.
+- ``check [--scenario NAME] [--seeds N] [--first-seed S] [--set KEY=VALUE ...] [--json PATH]``:
+  runs N seeds in one batch and applies the acceptance checks of
+  :mod:`usv_formation_env.acceptance`; exit status 1 if any seed fails one. A procedural
+  scenario runs seed by seed, each in the world the env draws for that seed. ``--set``
+  changes one config field, e.g. ``--set guidance.activation=set_based --set n_vessels=12``.
 - ``evaluate --policy NAME ... --scenario NAME ... --episodes K --seed S [--json PATH]
   [--csv PATH] [--plot PATH] [--video-episodes N --video-dir DIR]``: scores policies on
   the same seeds through the PettingZoo env (:mod:`usv_formation_env.evaluation`).
@@ -33,7 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from .config import ConfigError, config_to_dict, json_safe
+from .config import ConfigError, FleetConfig, config_from_dict, config_to_dict, json_safe
 from .render import PlotDependencyError
 from .scenarios import SCENARIOS, make_config, world_sampler_for
 
@@ -181,7 +182,37 @@ def _add_check_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="paper2006", help="registered scenario (default: paper2006)")
     parser.add_argument("--seeds", type=int, default=20, help="number of seeds (default: 20)")
     parser.add_argument("--first-seed", type=int, default=0, help="first seed; seeds are consecutive (default: 0)")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="change a config field: a dotted path (guidance.activation, n_vessels, controller.k_p3) and a "
+        "JSON value or a bare string; repeatable",
+    )
     parser.add_argument("--json", type=Path, default=None, help="write per-seed results and the verdict as JSON")
+
+
+def apply_overrides(config: FleetConfig, overrides: Sequence[str]) -> FleetConfig:
+    """``config`` with ``KEY=VALUE`` overrides (dotted section paths, JSON values; a bare word is a string)."""
+    nested: dict[str, Any] = {}
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        if not sep or not key or any(not part for part in key.split(".")):
+            raise ConfigError(f"--set {item!r} is invalid: expected KEY=VALUE, e.g. guidance.activation=set_based")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        *sections, field = key.split(".")
+        node = nested
+        for section in sections:
+            node = node.setdefault(section, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {item!r} conflicts with an earlier --set of {section!r}")
+        node[field] = value
+    return config_from_dict(nested, base=config) if nested else config
 
 
 def run_check(args: argparse.Namespace) -> int:
@@ -191,7 +222,7 @@ def run_check(args: argparse.Namespace) -> int:
 
     if args.seeds < 1:
         raise ConfigError(f"--seeds={args.seeds} is invalid: must be >= 1")
-    config = make_config(args.scenario)
+    config = apply_overrides(make_config(args.scenario), args.overrides)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     start = time.perf_counter()
     sampler = world_sampler_for(args.scenario)
@@ -229,6 +260,7 @@ def run_check(args: argparse.Namespace) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         payload = {
             "scenario": args.scenario,
+            "overrides": list(args.overrides),
             "seeds": seeds,
             "bounds": AcceptanceBounds().__dict__,
             "passed": passed,

@@ -94,8 +94,11 @@ def _loop_pair(loop: Callable) -> tuple[Callable, Callable]:
     options = {"cache": True, "error_model": "numpy"}  # as _jit
     pair = numba.njit(**options)(loop), numba.njit(parallel=True, **options)(parallel_copy)
     for dispatcher in pair:
-        cache_file = dispatcher._cache._cache_file
-        cache_file._source_stamp = (cache_file._source_stamp, SOURCE_FINGERPRINT)
+        # Private numba attributes: with a numba that lacks them the loops still work, with
+        # numba's own (weaker) invalidation, and tests/test_kernels.py fails to say so.
+        cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+        if cache_file is not None and hasattr(cache_file, "_source_stamp"):
+            cache_file._source_stamp = (cache_file._source_stamp, SOURCE_FINGERPRINT)
     return pair
 
 

@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# Re-run every command whose output the README prints, writing into results/ (and
+# train/models/reference/ for the PPO tables). About 25 minutes on 2 cores; the
+# benchmark runs last so that nothing else shares the machine with it. Needs the
+# "test" and "bench" extras (pip install -c constraints.txt -e ".[test,bench]").
+#
+#   bash scripts/readme_figures.sh            # everything
+#   bash scripts/readme_figures.sh checks     # one group: checks, variants, study, core, evaluate, train, benchmark
+set -euo pipefail
+cd "$(dirname "$0")/.."
+out=results
+mkdir -p "$out"
+GROUP=${1:-}
+want() { [[ -z "$GROUP" || "$GROUP" == "$1" ]]; }
+
+if want checks; then
+    usv-formation check --seeds 20 --json "$out/check_paper2006.json"
+    usv-formation check --seeds 100 --first-seed 1000 --json "$out/check_1000.json"
+    usv-formation check --seeds 300 --first-seed 2000 --json "$out/check_2000.json"
+    for scenario in random_obstacles narrow_channel random_current; do
+        usv-formation check --scenario "$scenario" --seeds 20 --json "$out/check_${scenario}_0.json" || true
+        usv-formation check --scenario "$scenario" --seeds 100 --first-seed 1000 --json "$out/check_${scenario}_1000.json" || true
+    done
+fi
+if want variants; then  # the guidance variants the case-study section quotes (failing seeds are the finding)
+    usv-formation check --seeds 100 --first-seed 1000 --set guidance.activation=set_based \
+        --json "$out/check_1000_set_based.json" || true
+    usv-formation check --seeds 40 --first-seed 1000 --set n_vessels=12 --json "$out/check_1000_n12.json" || true
+    usv-formation check --seeds 40 --first-seed 1000 --set n_vessels=12 --set guidance.priority_rule=literal \
+        --json "$out/check_1000_n12_literal.json" || true
+    usv-formation check --seeds 40 --first-seed 1000 --set n_vessels=12 --set guidance.vessel_priority_factor=1.0 \
+        --json "$out/check_1000_n12_closest_first.json" || true
+fi
+if want study; then
+    python scripts/controller_study.py --seeds 20 --json "$out/controller_study.json"
+fi
+if want core; then
+    python scripts/benchmark_core.py --json "$out/benchmark_core.json"
+fi
+if want evaluate; then
+    usv-formation evaluate --policy nsb --policy motor_schema --policy random --scenario paper2006 \
+        --episodes 20 --seed 1000 --json "$out/eval_paper2006.json" --csv "$out/eval_paper2006.csv" \
+        --plot "$out/eval_paper2006.png"
+    usv-formation evaluate --policy nsb --policy motor_schema --policy random --scenario random_obstacles \
+        --scenario narrow_channel --scenario random_current --episodes 20 --seed 1000 \
+        --json "$out/eval_procedural.json" --csv "$out/eval_procedural.csv" --plot "$out/eval_procedural.png"
+fi
+if want train; then
+    python -m train.report --models train/models/residual_random_current train/models/velocity_paper2006 \
+        --scenarios paper2006 random_current random_obstacles narrow_channel --episodes 100 --seed 100100 \
+        --out train/models/reference
+fi
+if want benchmark; then
+    usv-formation benchmark --json "$out/benchmark.json"
+fi
