@@ -1,4 +1,4 @@
-"""The vectorisable sin, cos and atan2 match numpy's to a few units in the last place."""
+"""The vectorisable sin, cos, atan2 and hypot match numpy's to a few units in the last place."""
 
 import re
 
@@ -39,6 +39,14 @@ def test_arctan2_matches_numpy(scale):
     t = rng.uniform(0.1, 10.0, 1000)
     for dy, dx in [(0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (-1, 1), (1, -1), (-1, -1), (0.66, 1), (1, 0.66)]:
         assert _ulps(vecmath.arctan2(dy * t, dx * t), np.arctan2(dy * t, dx * t)) <= 2.0
+
+
+def test_hypot_matches_numpy_in_its_range():
+    rng = np.random.default_rng(3)
+    for scale in (1e-100, 1e-3, 1.0, 1e5, 1e100):
+        x, y = rng.normal(size=(2, 100_000)) * scale
+        assert _ulps(vecmath.hypot(x, y), np.hypot(x, y)) <= 1.0
+    assert vecmath.hypot(0.0, -0.0) == 0.0 and vecmath.hypot(-3.0, 4.0) == 5.0
 
 
 def test_arctan2_signed_zeros_as_numpy():

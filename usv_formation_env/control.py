@@ -33,7 +33,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy import arctan2, cos, sin  # by bare name: the kernels bind them to usv_formation_env.vecmath's
+from numpy import arctan2, cos, hypot, sin  # by bare name: the kernels bind them to usv_formation_env.vecmath's
 
 from .config import ControllerConfig
 from .geometry import select, wrap_angle
@@ -97,9 +97,7 @@ def course_speed_control(gains, psi, u, v, r, cmd_n, cmd_e, surge_int, yaw_int, 
     k_p1, k_i1, k_p3, k_i3, k_d3, lead, lead_speed, signed, threshold, cmd_threshold, surge_lim, yaw_lim, max_tau1, max_tau3 = (
         gains
     )
-    # Norms as square roots of sums of squares rather than np.hypot: vessel speeds cannot
-    # overflow, and compiled, the square root is several times cheaper than hypot.
-    speed = np.sqrt(u * u + v * v)
+    speed = hypot(u, v)
     speed_fb = select((signed > 0.5) & (u < 0.0), -speed, speed)
     # Course feedback chi = psi + beta only while the vessel makes headway; the sideslip
     # weight ramps from 0 at u = threshold to 1 at u = 2 threshold so that the measured
@@ -107,7 +105,7 @@ def course_speed_control(gains, psi, u, v, r, cmd_n, cmd_e, surge_int, yaw_int, 
     weight = np.minimum(np.maximum(u / threshold - 1.0, 0.0), 1.0)
     course = psi + weight * arctan2(v, select(u > 0.0, u, 1.0))
 
-    speed_cmd = np.sqrt(cmd_n * cmd_n + cmd_e * cmd_e)
+    speed_cmd = hypot(cmd_n, cmd_e)
     # Course lead: steer along v_NSB + k_v (v_NSB - p_dot), p_dot the velocity over ground.
     # Below lead_speed the gain shrinks with the command, so that the lead's effect on the
     # course angle stays bounded (k_v / lead_speed) as the command vanishes.
@@ -116,7 +114,7 @@ def course_speed_control(gains, psi, u, v, r, cmd_n, cmd_e, surge_int, yaw_int, 
     k_v = lead * np.minimum(speed_cmd / lead_speed, 1.0)
     steer_n = cmd_n + k_v * (cmd_n - (c * u - s * v))
     steer_e = cmd_e + k_v * (cmd_e - (s * u + c * v))
-    defined = (speed_cmd > cmd_threshold) & (steer_n * steer_n + steer_e * steer_e > cmd_threshold * cmd_threshold)
+    defined = (speed_cmd > cmd_threshold) & (hypot(steer_n, steer_e) > cmd_threshold)
     course_cmd = select(defined, arctan2(steer_e, steer_n), course_held)
 
     error = wrap_angle(course_cmd - course)

@@ -118,9 +118,12 @@ _sin_cos = _compile(vecmath.sin_cos)
 _sin = _compile(vecmath.sin, sin_cos=_sin_cos)
 _cos = _compile(vecmath.cos, sin_cos=_sin_cos)
 _arctan2 = _compile(vecmath.arctan2, select=_select)
+_hypot = _compile(vecmath.hypot)
 _derivative = _compile(dynamics.vessel_derivative, cos=_cos, sin=_sin)
 _rk4 = _compile(dynamics.vessel_rk4, vessel_derivative=_derivative)
-_control = _compile(control.course_speed_control, select=_select, wrap_angle=_wrap, cos=_cos, sin=_sin, arctan2=_arctan2)
+_control = _compile(
+    control.course_speed_control, select=_select, wrap_angle=_wrap, cos=_cos, sin=_sin, arctan2=_arctan2, hypot=_hypot
+)
 _offset = _compile(obstacles.segment_offset, select=_select)
 _project = _compile(nsb.project)
 

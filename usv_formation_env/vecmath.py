@@ -1,9 +1,9 @@
-"""sin, cos and atan2 as plain arithmetic, for the compiled loops to vectorise.
+"""sin, cos, atan2 and hypot as plain arithmetic, for the compiled loops to vectorise.
 
 The compiled loops of :mod:`usv_formation_env.kernels` advance many vessels with the
 same instructions; LLVM turns such a loop into SIMD code (four or eight vessels per
 instruction) only if every operation in it has a vector form. numba calls the C
-library for ``np.sin``, ``np.cos`` and ``np.arctan2``, which has none (llvmlite's
+library for ``np.sin``, ``np.cos``, ``np.arctan2`` and ``np.hypot``, which has none (llvmlite's
 wheels ship without Intel's SVML), so a single call keeps the whole loop scalar. The
 functions here compute the same values from additions, multiplications, divisions,
 ``rint``/``floor`` and selects, all of which vectorise. :mod:`usv_formation_env.kernels`
@@ -26,7 +26,7 @@ import numpy as np
 
 from .geometry import select
 
-__all__ = ["arctan2", "cos", "sin", "sin_cos"]
+__all__ = ["arctan2", "cos", "hypot", "sin", "sin_cos"]
 
 _TWO_OVER_PI = 6.36619772367581382433e-01
 # pi/2 = _PIO2_1 + _PIO2_2 + _PIO2_3 (+ 8.5e-32): the first two parts have 33 significant
@@ -109,3 +109,13 @@ def arctan2(y, x):
     a = select(ay > ax, (_PIO2 - a) + _MOREBITS, a)
     a = select(x < 0.0, (_PI - a) + 2.0 * _MOREBITS, a)
     return np.copysign(a, y)
+
+
+def hypot(x, y):
+    """sqrt(x^2 + y^2), elementwise, without ``np.hypot``'s rescaling.
+
+    Exact to rounding (within an ulp of ``np.hypot``) while x^2 + y^2 neither overflows
+    nor underflows, i.e. for |x|, |y| between about 1e-150 and 1e150: speeds and
+    distances of vessels.
+    """
+    return np.sqrt(x * x + y * y)
