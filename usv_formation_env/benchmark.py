@@ -17,7 +17,7 @@ env-steps per call) and vessel-steps/s (env-steps times the number of agents).
 - ``mpe``: PettingZoo MPE ``simple_spread`` with N = 8 (mpe2), random discrete actions.
 - ``vmas``: VMAS ``navigation`` with 8 agents on CPU for each B, random actions in
   [-1, 1]; measured with torch's default thread count and with one thread, and the
-  faster is compared (on 2 cores torch's two threads are often slower).
+  faster is compared (which one wins depends on B and on the machine's other load).
 
 MPE and VMAS need the ``bench`` extra (``pip install -e ".[bench]"``); each runs in a
 subprocess of its own so that its thread pools and ours do not share a process. The
