@@ -197,7 +197,7 @@ def _advance_loop(
         ves_sq = np.full((n, n), np.inf)
         obs_sq = np.full((n, num_obs), np.inf)
         for _ in range(control_steps):
-            if thrust:
+            if thrust:  # the command rows hold [tau1, tau3] and bypass the controller
                 for i in range(n):
                     x[_TAU1, i] = x[_CMD_N, i]
                     x[_TAU3, i] = x[_CMD_E, i]

@@ -15,7 +15,9 @@ Method: Cody-Waite reduction by multiples of pi/2 with pi/2 split in three parts
 the minimax polynomials of fdlibm's ``__kernel_sin`` / ``__kernel_cos`` on
 [-pi/4, pi/4]; atan2 reduces to atan on [0, 1] and uses the rational approximation of
 Cephes' ``atan`` (S. L. Moshier). Domain: finite arguments; sin and cos keep their
-accuracy for |x| < 2**19 pi/2 (about 8e5 rad: a heading is never unwrapped that far).
+accuracy for |x| < 2**19 pi/2 (about 8e5 rad: a heading is never unwrapped that far),
+lose it gradually beyond, and are meaningless past about 1e15 rad, where the reduction
+itself rounds.
 Written with :func:`~usv_formation_env.geometry.select` and numpy ufuncs, every
 function also runs broadcast over numpy arrays.
 """
