@@ -120,6 +120,16 @@ def _print_summary(metrics: dict[str, Any], stream: TextIO) -> None:
         print(f"  {name:<{width}}  {value}", file=stream)
 
 
+def _add_max_time_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--max-time",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="override the mission length, s (default: the scenario's; short missions are for smoke tests)",
+    )
+
+
 # --------------------------------------------------------------------------- reproduce
 def _add_reproduce_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=Path, help="output directory (created if missing)")
@@ -130,13 +140,7 @@ def _add_reproduce_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"registered scenario (default: paper2006; known: {', '.join(SCENARIOS)})",
     )
     parser.add_argument("--no-animation", action="store_true", help="skip mission.gif")
-    parser.add_argument(
-        "--max-time",
-        type=float,
-        default=None,
-        metavar="SECONDS",
-        help="override the mission length, s (default: the scenario's; short missions are for smoke tests)",
-    )
+    _add_max_time_argument(parser)
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
@@ -295,13 +299,7 @@ def _add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", type=Path, default=None, help="write a comparison plot (PNG; needs the plot extra)")
     parser.add_argument("--video-episodes", type=int, default=0, metavar="N", help="GIFs of the first N episodes of each policy")
     parser.add_argument("--video-dir", type=Path, default=None, help="directory of the GIFs (with --video-episodes)")
-    parser.add_argument(
-        "--max-time",
-        type=float,
-        default=None,
-        metavar="SECONDS",
-        help="override the mission length, s (default: the scenario's; short missions are for smoke tests)",
-    )
+    _add_max_time_argument(parser)
 
 
 def run_evaluate(args: argparse.Namespace) -> int:

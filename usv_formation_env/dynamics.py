@@ -111,6 +111,11 @@ def vessel_rk4(coef, north, east, psi, u, v, r, tau1, tau3, w_n, w_e, dt):
     )
 
 
+def _columns(eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, current: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(north, east, psi, u, v, r, tau1, tau3, w_n, w_e) of batch-first arrays, broadcasting per vessel."""
+    return (*np.moveaxis(eta, -1, 0), *np.moveaxis(nu, -1, 0), tau[..., 0], tau[..., 1], current[:, None, 0], current[:, None, 1])
+
+
 def state_derivative(
     model: VesselModel, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, current: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -126,17 +131,7 @@ def state_derivative(
     Returns:
         (eta_dot, nu_dot), each of shape (B, n, 3).
     """
-    out = vessel_derivative(
-        model.coefficients,
-        eta[..., 2],
-        nu[..., 0],
-        nu[..., 1],
-        nu[..., 2],
-        tau[..., 0],
-        tau[..., 1],
-        current[:, None, 0],
-        current[:, None, 1],
-    )
+    out = vessel_derivative(model.coefficients, *_columns(eta, nu, tau, current)[2:])
     shape = np.broadcast_shapes(*(np.shape(x) for x in out))
     out = [np.broadcast_to(x, shape) for x in out]
     return np.stack(out[:3], axis=-1), np.stack(out[3:], axis=-1)
@@ -146,18 +141,5 @@ def rk4_step(
     model: VesselModel, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, current: np.ndarray, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """One RK4 step of length dt (s) for batch-first arrays (see :func:`vessel_rk4`)."""
-    out = vessel_rk4(
-        model.coefficients,
-        eta[..., 0],
-        eta[..., 1],
-        eta[..., 2],
-        nu[..., 0],
-        nu[..., 1],
-        nu[..., 2],
-        tau[..., 0],
-        tau[..., 1],
-        current[:, None, 0],
-        current[:, None, 1],
-        dt,
-    )
+    out = vessel_rk4(model.coefficients, *_columns(eta, nu, tau, current), dt)
     return np.stack(out[:3], axis=-1), np.stack(out[3:], axis=-1)

@@ -151,6 +151,25 @@ def _obstacle_offset(p_n, p_e, segments, orientation, b, o):
     return off_n, off_e, inside
 
 
+@_jit
+def _take_smallest(keys, taken):
+    """Index of the smallest finite key not yet taken, now marked taken; -1 when none is left.
+
+    Called k times, it yields the k smallest keys in order, the lower index first among
+    equal keys (as a stable sort): the selection of the NSB obstacle tasks and of the
+    observed nearest vessels and obstacles.
+    """
+    pick = -1
+    best = np.inf
+    for c in range(keys.shape[0]):
+        if not taken[c] and keys[c] < best:
+            best = keys[c]
+            pick = c
+    if pick >= 0:
+        taken[pick] = True
+    return pick
+
+
 _sequential = _compile(nsb.sequential_level, select=_select)
 _augmented = _compile(nsb.augmented_level, select=_select, project=_project)
 _pinv2 = _compile(geometry.pinv_sym2_entries, select=_select)
@@ -380,12 +399,7 @@ def _nsb_loop(
             # The num_levels smallest keys, ties to the lower index (a stable sort).
             chosen = 0
             for level in range(num_levels):
-                pick = -1
-                best = np.inf
-                for c in range(num_cand):
-                    if not taken[c] and cand_key[c] < best:
-                        best = cand_key[c]
-                        pick = c
+                pick = _take_smallest(cand_key, taken)
                 if pick < 0:
                     active[b, i, level] = False
                     distance[b, i, level] = np.inf
@@ -396,7 +410,6 @@ def _nsb_loop(
                     is_vessel[b, i, level] = False
                     source[b, i, level] = -1
                 else:
-                    taken[pick] = True
                     chosen += 1
                     active[b, i, level] = True
                     distance[b, i, level] = cand_d[pick]
@@ -507,8 +520,6 @@ def _observation_loop(
 ):  # fmt: skip
     batch, n = eta.shape[0], eta.shape[1]
     num_obs = segments.shape[1]
-    m_v = min(k_v, n - 1)
-    m_o = min(k_o, num_obs)
     for b in numba.prange(batch):
         values = np.zeros(out.shape[2])
         cos_psi = np.empty(n)
@@ -551,15 +562,9 @@ def _observation_loop(
                 d_e = eta[b, j, 1] - p_e
                 dist[j] = np.inf if j == i else d_n * d_n + d_e * d_e  # squared: a sort key
                 taken_v[j] = False
-            for slot in range(k_v):
-                if slot < m_v:
-                    pick = -1
-                    best = np.inf
-                    for j in range(n):
-                        if not taken_v[j] and (pick < 0 or dist[j] < best):
-                            best = dist[j]
-                            pick = j
-                    taken_v[pick] = True
+            for _ in range(k_v):
+                pick = _take_smallest(dist, taken_v)  # -1 once the n - 1 others are taken
+                if pick >= 0:
                     values[col], values[col + 1] = _heading(c, s, eta[b, pick, 0] - p_n, eta[b, pick, 1] - p_e)
                     values[col + 2], values[col + 3] = _heading(c, s, vel_n[pick] - vel_n[i], vel_e[pick] - vel_e[i])
                     values[col + 4] = 1.0
@@ -575,21 +580,14 @@ def _observation_loop(
                 obs_pn[o] = p_n - off_n
                 obs_pe[o] = p_e - off_e
                 taken_o[o] = False
-            for slot in range(k_o):
-                values[col] = 0.0
-                values[col + 1] = 0.0
-                values[col + 2] = 0.0
-                if slot < m_o:
-                    pick = -1
-                    best = np.inf
-                    for o in range(num_obs):
-                        if not taken_o[o] and (pick < 0 or obs_d[o] < best):
-                            best = obs_d[o]
-                            pick = o
-                    taken_o[pick] = True
-                    if obs_d[pick] < np.inf:
-                        values[col], values[col + 1] = _heading(c, s, obs_pn[pick] - p_n, obs_pe[pick] - p_e)
-                        values[col + 2] = 1.0
+            for _ in range(k_o):
+                pick = _take_smallest(obs_d, taken_o)  # -1 for a missing or invalid (inf) obstacle
+                if pick >= 0:
+                    values[col], values[col + 1] = _heading(c, s, obs_pn[pick] - p_n, obs_pe[pick] - p_e)
+                    values[col + 2] = 1.0
+                else:
+                    for f in range(3):
+                        values[col + f] = 0.0
                 col += 3
             if has_nsb:
                 values[col], values[col + 1] = _heading(c, s, nsb[b, i, 0], nsb[b, i, 1])
