@@ -1,0 +1,196 @@
+"""Golden trajectories of the batched env: record them, or check the tree against them.
+
+A refactoring of the step must leave every trajectory bit for bit as it was. This script
+runs, for every registered scenario, every action mode and both backends, two episodes
+(seeds 3 and 11) from reset to a few steps past the automatic reset, with actions drawn
+from a fixed generator (NSB's action plus noise where NSB applies, uniform in thrust
+mode), and digests everything the env returns: observations, rewards, terminated and
+truncated flags, every info array, and the final metrics of the finished episodes.
+
+    python scripts/golden_trajectories.py --write    # record tests/golden/trajectories.json
+    python scripts/golden_trajectories.py            # compare the tree with the record
+
+The digests are exact, so they hold only on the machine and library versions that wrote
+them (floating-point results of numpy's SIMD functions and of LLVM differ between CPUs);
+the record stores that fingerprint, and ``tests/test_golden.py`` compares only where it
+matches.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import platform
+import sys
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import usv_formation_env as usv
+
+RECORD = Path(__file__).resolve().parents[1] / "tests" / "golden" / "trajectories.json"
+SEEDS = (3, 11)
+EXTRA_STEPS = 5  # steps after the automatic reset, to cover the restart
+CHECKPOINT_EVERY = 100  # a running digest every this many steps, to locate a divergence
+
+
+def machine_fingerprint() -> dict[str, str]:
+    """What exact floating-point results depend on: CPU model, numpy and numba versions."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        import numba
+
+        numba_version = numba.__version__
+    except ImportError:
+        numba_version = "none"
+    return {"cpu": cpu, "python": platform.python_version(), "numpy": np.__version__, "numba": numba_version}
+
+
+def _flatten(prefix: str, value: Any) -> Iterator[tuple[str, np.ndarray]]:
+    if isinstance(value, Mapping):
+        for key in sorted(value):
+            yield from _flatten(f"{prefix}/{key}", value[key])
+    else:
+        yield prefix, np.ascontiguousarray(np.asarray(value))
+
+
+def _digest_into(digest: Any, name: str, value: Any) -> None:
+    for key, array in _flatten(name, value):
+        digest.update(key.encode())
+        digest.update(str(array.dtype).encode())
+        digest.update(repr(array.shape).encode())
+        digest.update(array.tobytes())
+
+
+def run_case(scenario: str, mode: str, backend: str, max_steps: int | None = None) -> dict[str, Any]:
+    """Digests of one (scenario, action mode, backend) run of len(SEEDS) episodes.
+
+    ``max_steps`` stops early (a quick check of the first checkpoints only).
+    """
+    env = usv.batched_env(scenario=scenario, num_envs=len(SEEDS), action_mode=mode, config={"simulation": {"backend": backend}})
+    rng = np.random.default_rng(12345)
+    digest = hashlib.sha256()
+    obs = env.reset(seed=list(SEEDS))
+    _digest_into(digest, "reset/obs", obs)
+    _digest_into(digest, "reset/infos", env.reset_infos)
+    checkpoints: list[str] = []
+    final_metrics: dict[str, Any] = {}
+    steps = env.config.simulation.guidance_steps + EXTRA_STEPS
+    if max_steps is not None:
+        steps = min(steps, max_steps)
+    for k in range(steps):
+        noise = rng.uniform(-1.0, 1.0, size=(env.num_envs, env.n_vessels, 2)).astype(np.float32)
+        if mode == "velocity":
+            action = np.clip(env.nsb_action() + np.float32(0.05) * noise, -1.0, 1.0)
+        elif mode == "residual":
+            action = np.float32(0.3) * noise
+        else:
+            action = noise
+        obs, reward, terminated, truncated, infos = env.step(action)
+        _digest_into(digest, "obs", obs)
+        _digest_into(digest, "reward", reward)
+        _digest_into(digest, "terminated", terminated)
+        _digest_into(digest, "truncated", truncated)
+        _digest_into(digest, "infos", infos)
+        if "done" in infos and not final_metrics:
+            final_metrics = {
+                key: np.asarray(value).tolist() for key, value in infos["metrics"].items()
+            }  # the finished episodes' last metrics
+        if (k + 1) % CHECKPOINT_EVERY == 0:
+            checkpoints.append(digest.hexdigest()[:16])
+    return {"digest": digest.hexdigest(), "checkpoints": checkpoints, "final_metrics": final_metrics}
+
+
+def run_mission_case(scenario: str, backend: str) -> dict[str, Any]:
+    """Digest of :func:`usv_formation_env.rollout.run_mission` (the scripted NSB mission)."""
+    from usv_formation_env.rollout import run_mission, summarize
+
+    config = usv.make_config(scenario, config={"simulation": {"backend": backend}})
+    record = run_mission(config, seed=list(SEEDS))
+    digest = hashlib.sha256()
+    summary: dict[str, Any] = {}
+    for name in sorted(vars(record)):
+        value = getattr(record, name)
+        if isinstance(value, np.ndarray | Mapping):
+            _digest_into(digest, name, value)
+    for episode in range(len(SEEDS)):
+        summary[str(episode)] = json.loads(json.dumps(summarize(record, episode), default=lambda v: np.asarray(v).tolist()))
+    return {"digest": digest.hexdigest(), "summary": summary}
+
+
+def cases() -> Iterator[tuple[str, str, str]]:
+    for scenario in sorted(usv.SCENARIOS):
+        for mode in ("velocity", "residual", "thrust"):
+            for backend in ("numpy", "numba"):
+                yield scenario, mode, backend
+
+
+def record_all(progress: bool = True, max_steps: int | None = None, only: str = "") -> dict[str, Any]:
+    results: dict[str, Any] = {"machine": machine_fingerprint(), "env": {}, "run_mission": {}}
+    for scenario, mode, backend in cases():
+        key = f"{scenario}/{mode}/{backend}"
+        if only not in key:
+            continue
+        results["env"][key] = run_case(scenario, mode, backend, max_steps)
+        if progress:
+            print(f"{key}: {results['env'][key]['digest'][:16]}", flush=True)
+    if max_steps is not None:
+        return results
+    for backend in ("numpy", "numba"):
+        if only not in f"paper2006/{backend}":
+            continue
+        key = f"paper2006/{backend}"
+        results["run_mission"][key] = run_mission_case("paper2006", backend)
+        if progress:
+            print(f"run_mission {key}: {results['run_mission'][key]['digest'][:16]}", flush=True)
+    return results
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--write", action="store_true", help="record the trajectories (default: compare with the record)")
+    parser.add_argument("--record", type=Path, default=RECORD, help="the record file (default: %(default)s)")
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help=f"quick check: compare only the checkpoints of the first STEPS steps (a multiple of {CHECKPOINT_EVERY})",
+    )
+    parser.add_argument("--only", default="", help="run only the cases whose key (scenario/mode/backend) contains this text")
+    args = parser.parse_args(argv)
+    results = record_all(max_steps=args.steps, only=args.only)
+    if args.write:
+        if args.steps is not None or args.only:
+            parser.error("--write records every case in full: drop --steps and --only")
+        args.record.parent.mkdir(parents=True, exist_ok=True)
+        args.record.write_text(json.dumps(results, indent=1) + "\n")
+        print(f"wrote {args.record}")
+        return 0
+    stored = json.loads(args.record.read_text())
+    if stored["machine"] != results["machine"]:
+        print(f"warning: recorded on {stored['machine']}, this is {results['machine']}")
+    if args.steps is not None:
+        bad = [
+            k for k, v in results["env"].items() if v["checkpoints"] != stored["env"][k]["checkpoints"][: len(v["checkpoints"])]
+        ]
+    else:
+        bad = [k for k in results["env"] if stored["env"][k]["digest"] != results["env"][k]["digest"]]
+        bad += [f"run_mission {k}" for k in results["run_mission"] if stored["run_mission"][k] != results["run_mission"][k]]
+    for key in bad:
+        print(f"MISMATCH {key}")
+    print("all equal" if not bad else f"{len(bad)} mismatches")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
