@@ -1,17 +1,25 @@
 #!/usr/bin/env bash
-# Re-run every command whose output the README prints, writing into results/ (and
-# train/models/reference/ for the PPO tables). About 25 minutes on 2 cores; the
-# benchmark runs last so that nothing else shares the machine with it. Needs the
-# "test" and "bench" extras (pip install -c constraints.txt -e ".[test,bench]").
+# Re-run every command whose output README.md and docs/*.md print, writing into results/
+# (and train/models/reference/ for the PPO tables); the figures the pages show are copied
+# into docs/img/. About 25 minutes on 2 cores; the benchmark runs last so that nothing
+# else shares the machine with it. Needs the "test", "plot" and "bench" extras
+# (pip install -c constraints.txt -e ".[test,plot,bench]").
 #
 #   bash scripts/readme_figures.sh            # everything
-#   bash scripts/readme_figures.sh checks     # one group: checks, variants, study, core, evaluate, train, benchmark
+#   bash scripts/readme_figures.sh checks     # one group: figures, checks, variants, study, core, evaluate, train, benchmark
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=results
 mkdir -p "$out"
 GROUP=${1:-}
 want() { [[ -z "$GROUP" || "$GROUP" == "$1" ]]; }
+
+if want figures; then  # docs/paper-reproduction.md and README.md: Figs. 3-7 of seed 0
+    usv-formation reproduce --out "$out/paper2006" --seed 0
+    for fig in fig3_snapshots fig4_paths fig5_obstacle_error fig6_barycenter_error fig7_formation_error; do
+        cp "$out/paper2006/$fig.png" docs/img/
+    done
+fi
 
 if want checks; then
     usv-formation check --seeds 20 --json "$out/check_paper2006.json"
@@ -41,6 +49,7 @@ if want evaluate; then
     usv-formation evaluate --policy nsb --policy motor_schema --policy random --scenario paper2006 \
         --episodes 20 --seed 1000 --json "$out/eval_paper2006.json" --csv "$out/eval_paper2006.csv" \
         --plot "$out/eval_paper2006.png"
+    cp "$out/eval_paper2006.png" docs/img/
     usv-formation evaluate --policy nsb --policy motor_schema --policy random --scenario random_obstacles \
         --scenario narrow_channel --scenario random_current --episodes 20 --seed 1000 \
         --json "$out/eval_procedural.json" --csv "$out/eval_procedural.csv" --plot "$out/eval_procedural.png"
