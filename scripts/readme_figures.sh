@@ -6,7 +6,7 @@
 # (pip install -c constraints.txt -e ".[test,plot,bench]").
 #
 #   bash scripts/readme_figures.sh            # everything
-#   bash scripts/readme_figures.sh checks     # one group: figures, checks, variants, study, core, evaluate, train, benchmark
+#   bash scripts/readme_figures.sh checks     # one group: figures, checks, variants, study, motor, core, evaluate, train, benchmark
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=results
@@ -41,6 +41,26 @@ if want variants; then  # the guidance variants the case-study section quotes (f
 fi
 if want study; then
     python scripts/controller_study.py --seeds 20 --json "$out/controller_study.json"
+fi
+if want motor; then  # docs/evaluation.md: the obstacle-weight sweep of the Motor Schema baseline
+    python - <<'PY' | tee "$out/motor_schema_sweep.md"
+import usv_formation_env as usv
+from baselines import MotorSchemaPolicy
+
+env = usv.parallel_env(scenario="paper2006")
+print("| w_o | mean return | collisions per episode, seeds 0-4 |")
+print("|---|---|---|")
+for w_o in (1.0, 2.0, 3.0, 5.0):
+    policy = MotorSchemaPolicy(env, weights={"obstacle": w_o})
+    returns, collisions = [], []
+    for seed in range(5):
+        obs, infos = env.reset(seed=seed)
+        while env.agents:
+            obs, rewards, terminations, truncations, infos = env.step(policy(obs))
+        returns.append(infos["usv_0"]["metrics"]["return"])
+        collisions.append(infos["usv_0"]["metrics"]["collisions"])
+    print(f"| {w_o:g} | {sum(returns) / len(returns):.1f} | {collisions} |")
+PY
 fi
 if want core; then
     python scripts/benchmark_core.py --json "$out/benchmark_core.json"
