@@ -71,86 +71,76 @@ EVAL_COLUMNS = (
     "mean_collisions",
     "nsb_mean_collisions",
     "success_rate",
-    "mean_final_formation_error_m",
-    "mean_final_barycenter_error_m",
+    "mean_last_formation_error_m",
+    "mean_last_barycenter_error_m",
 )
+"""Columns of ``evaluations.csv``; ``mean_last_*``: mean over the episodes of the error after their last step, m."""
+
+RENAMED_EVAL_COLUMNS = {
+    "mean_final_formation_error_m": "mean_last_formation_error_m",
+    "mean_final_barycenter_error_m": "mean_last_barycenter_error_m",
+}
+"""Old names of :data:`EVAL_COLUMNS` in ``evaluations.csv`` files of earlier versions: the
+last step's errors, not the final-window means that ``final_*`` names elsewhere."""
+
+
+def option(default: Any, help: str = "") -> Any:
+    """A field of :class:`Args`: its default and its ``--help`` text, kept in the field's metadata."""
+    return dataclasses.field(default=default, metadata={"help": help})
 
 
 @dataclass
 class Args:
     """Arguments of the PPO recipe (each is a ``--flag``; ``python -m train.ppo --help``)."""
 
-    scenario: str = "paper2006"
-    """training scenario (a registered name, e.g. paper2006 or a procedural one)"""
-    action_mode: str = "residual"
-    """velocity (from scratch) or residual (over NSB)"""
-    total_timesteps: int = 2_000_000
-    """training budget in agent-steps (vessel-steps), as SB3 counts them"""
-    num_envs: int = 64
-    """parallel episodes; the VecEnv has num_envs * n_vessels slots"""
-    seed: int = 0
-    """seed of the training episodes, the network initialisation and the sampling"""
-    max_time: float | None = None
-    """override of the training missions' length, s (default: the scenario's); longer missions mean more
-    station keeping per episode, short ones are for smoke tests"""
-    eval_max_time: float | None = None
-    """override of the evaluation missions' length, s (default: the scenario's)"""
-    learning_rate: float = 1e-4
-    n_steps: int = 64
-    """steps per slot per rollout"""
-    batch_size: int = 8192
-    n_epochs: int = 4
-    gamma: float = 0.9
-    """discount: 0.9 (a 1 s horizon) keeps the chaotic consequences of the funnel passage out of the advantages"""
-    gae_lambda: float = 1.0
-    """1.0: Monte-Carlo advantages, unbiased by a critic that sees only part of the state"""
-    clip_range: float = 0.1
-    ent_coef: float = 0.0
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    target_kl: float | None = None
-    log_std_init: float | None = None
-    """initial log std of the Gaussian policy (default: -1.5 in residual mode, a 0.45 m/s spread, and -0.5 in velocity mode)"""
-    net_arch: tuple[int, ...] = (64, 64)
-    """hidden layers of the actor and of the critic"""
-    policy_fields: tuple[str, ...] = ("auto",)
-    """observation fields the networks see: all, fleet (baselines.ppo_features.FLEET_FIELDS) or field names;
-    auto: fleet in residual mode, all in velocity mode"""
-    norm_obs: bool = True
-    """normalise observations with running statistics (saved with the model)"""
-    norm_reward: bool = True
-    """scale rewards by a running estimate of the return's std (training only)"""
-    eval_scenarios: tuple[str, ...] = ("paper2006",)
-    """scenarios of the periodic evaluation"""
-    eval_seeds: str = "100000-100199"
-    """held-out episode seeds, e.g. 100000-100199 or 5,6,7; training never uses them"""
-    eval_episodes: int = 32
-    """episodes per scenario in each periodic evaluation (the first of --eval-seeds)"""
-    eval_freq: int = 500_000
-    """agent-steps between periodic evaluations (0: only at the start and the end)"""
-    checkpoint_freq: int = 500_000
-    """agent-steps between checkpoints"""
-    run_dir: str | None = None
-    """default: runs/{scenario}__{action_mode}__seed{seed}"""
-    resume: bool = False
-    """continue the run in --run-dir from its last checkpoint"""
-    progress_bar: bool = True
-    torch_threads: int = 1
-    """torch intra-op threads (the env steps on the main thread too)"""
-    throughput_seconds: float = 3.0
-    """how long to time the env alone before training (throughput.json)"""
-    verbose: int = 0
+    scenario: str = option("paper2006", "training scenario (a registered name, e.g. paper2006 or a procedural one)")
+    action_mode: str = option("residual", "velocity (from scratch) or residual (over NSB)")
+    total_timesteps: int = option(2_000_000, "training budget in agent-steps (vessel-steps), as SB3 counts them")
+    num_envs: int = option(64, "parallel episodes; the VecEnv has num_envs * n_vessels slots")
+    seed: int = option(0, "seed of the training episodes, the network initialisation and the sampling")
+    max_time: float | None = option(
+        None,
+        "override of the training missions' length, s (default: the scenario's); longer missions mean more station keeping per episode, short ones are for smoke tests",
+    )
+    eval_max_time: float | None = option(None, "override of the evaluation missions' length, s (default: the scenario's)")
+    learning_rate: float = option(1e-4)
+    n_steps: int = option(64, "steps per slot per rollout")
+    batch_size: int = option(8192)
+    n_epochs: int = option(4)
+    gamma: float = option(
+        0.9, "discount: 0.9 (a 1 s horizon) keeps the chaotic consequences of the funnel passage out of the advantages"
+    )
+    gae_lambda: float = option(1.0, "1.0: Monte-Carlo advantages, unbiased by a critic that sees only part of the state")
+    clip_range: float = option(0.1)
+    ent_coef: float = option(0.0)
+    vf_coef: float = option(0.5)
+    max_grad_norm: float = option(0.5)
+    target_kl: float | None = option(None)
+    log_std_init: float | None = option(
+        None,
+        "initial log std of the Gaussian policy (default: -1.5 in residual mode, a 0.45 m/s spread, and -0.5 in velocity mode)",
+    )
+    net_arch: tuple[int, ...] = option((64, 64), "hidden layers of the actor and of the critic")
+    policy_fields: tuple[str, ...] = option(
+        ("auto",),
+        "observation fields the networks see: all, fleet (baselines.ppo_features.FLEET_FIELDS) or field names; auto: fleet in residual mode, all in velocity mode",
+    )
+    norm_obs: bool = option(True, "normalise observations with running statistics (saved with the model)")
+    norm_reward: bool = option(True, "scale rewards by a running estimate of the return's std (training only)")
+    eval_scenarios: tuple[str, ...] = option(("paper2006",), "scenarios of the periodic evaluation")
+    eval_seeds: str = option("100000-100199", "held-out episode seeds, e.g. 100000-100199 or 5,6,7; training never uses them")
+    eval_episodes: int = option(32, "episodes per scenario in each periodic evaluation (the first of --eval-seeds)")
+    eval_freq: int = option(500_000, "agent-steps between periodic evaluations (0: only at the start and the end)")
+    checkpoint_freq: int = option(500_000, "agent-steps between checkpoints")
+    run_dir: str | None = option(None, "default: runs/{scenario}__{action_mode}__seed{seed}")
+    resume: bool = option(False, "continue the run in --run-dir from its last checkpoint")
+    progress_bar: bool = option(True)
+    torch_threads: int = option(1, "torch intra-op threads (the env steps on the main thread too)")
+    throughput_seconds: float = option(3.0, "how long to time the env alone before training (throughput.json)")
+    verbose: int = option(0)
 
 
 # --------------------------------------------------------------------------- arguments
-def _field_help(cls: type) -> dict[str, str]:
-    """The attribute docstrings of a dataclass (CleanRL/tyro style), from its source."""
-    import inspect
-
-    source = inspect.getsource(cls)
-    return {m.group(1): m.group(2).strip() for m in re.finditer(r"\n    (\w+): [^\n]*\n    \"\"\"(.*?)\"\"\"", source, re.S)}
-
-
 def _parse_value(kind: str) -> Callable[[str], Any]:
     if "float" in kind:
         return float
@@ -162,12 +152,11 @@ def _parse_value(kind: str) -> Callable[[str], Any]:
 def parse_args(argv: Sequence[str] | None = None) -> Args:
     """Parse ``--flag value`` pairs into :class:`Args` (names with dashes)."""
     parser = argparse.ArgumentParser(prog="python -m train.ppo", description=__doc__.split("\n\n")[0])
-    helps = _field_help(Args)
     for f in dataclasses.fields(Args):
         flag = "--" + f.name.replace("_", "-")
         kind = str(f.type)
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        text = f"{helps.get(f.name, '')} (default: {default})".strip()
+        text = f"{f.metadata['help']} (default: {default})".strip()
         if kind == "bool":
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=text)
         elif kind.startswith("tuple"):
@@ -252,33 +241,28 @@ def run_episodes(
     seeds: Sequence[int],
     overrides: dict[str, Any],
 ) -> list[dict[str, Any]]:
-    """Final metrics (the env's ``infos["metrics"]``) of one episode per seed, all stepped as one batch.
+    """Summaries of one episode per seed, all stepped as one batch (:func:`usv_formation_env.episodes.run_batch`).
 
     ``act`` maps observations (B, n, obs_dim) to actions (B, n, 2); None is NSB (zero
-    residuals, which reproduce NSB's episodes bit for bit in either action mode).
+    residuals, which reproduce NSB's episodes bit for bit in either action mode). Each
+    summary holds the metrics of ``usv-formation evaluate`` and the last step's errors
+    (:data:`usv_formation_env.episodes.LAST_STEP_METRICS`), and the seed.
     """
     import usv_formation_env as usv
+    from usv_formation_env.episodes import run_batch
 
     mode = "residual" if act is None else action_mode
     batch = usv.batched_env(scenario=scenario, num_envs=len(seeds), action_mode=mode, autoreset=True, **overrides)
-    obs = batch.reset(seed=[int(s) for s in seeds])
-    finals: list[dict[str, Any] | None] = [None] * len(seeds)
-    zeros = np.zeros((*obs.shape[:-1], 2), dtype=np.float32)
-    cap = batch.config.simulation.guidance_steps + 1
-    for _ in range(cap):
-        actions = zeros if act is None else np.asarray(act(obs), dtype=np.float32)
-        obs, _, terminated, truncated, infos = batch.step(actions)
-        for b in np.flatnonzero(terminated | truncated):
-            if finals[b] is None:
-                finals[b] = {k: v[b].item() for k, v in infos["metrics"].items()}
-        if all(f is not None for f in finals):
-            break
-    else:
-        raise RuntimeError(f"some evaluation episode did not end within {cap} steps")
-    return [dict(m, seed=int(s)) for m, s in zip(finals, seeds)]
+    zeros = np.zeros((len(seeds), batch.n_vessels, 2), dtype=np.float32)
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return zeros if act is None else np.asarray(act(obs), dtype=np.float32)
+
+    return [dict(summary, seed=int(s)) for summary, s in zip(run_batch(batch, policy, seeds), seeds)]
 
 
 def summarize(episodes: list[dict[str, Any]]) -> dict[str, float]:
+    """Means over the episodes of :func:`run_episodes`, under the names of :data:`EVAL_COLUMNS`."""
     returns = np.array([e["return"] for e in episodes])
     return {
         "episodes": len(episodes),
@@ -286,9 +270,34 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, float]:
         "std_return": float(returns.std()),
         "mean_collisions": float(np.mean([e["collisions"] for e in episodes])),
         "success_rate": float(np.mean([e["success"] for e in episodes])),
-        "mean_final_formation_error_m": float(np.mean([e["formation_error_m"] for e in episodes])),
-        "mean_final_barycenter_error_m": float(np.mean([e["barycenter_error_m"] for e in episodes])),
+        "mean_last_formation_error_m": float(np.mean([e["last_formation_error_m"] for e in episodes])),
+        "mean_last_barycenter_error_m": float(np.mean([e["last_barycenter_error_m"] for e in episodes])),
     }
+
+
+def read_evaluations(path: Path) -> list[dict[str, str]]:
+    """The rows of an ``evaluations.csv``, columns of earlier versions under their :data:`EVAL_COLUMNS` names."""
+    with open(path, newline="") as f:
+        return [{RENAMED_EVAL_COLUMNS.get(k, k): v for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def append_evaluations(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Append rows (keyed by :data:`EVAL_COLUMNS`) to ``path``, in the columns of its header if it exists.
+
+    A file of an earlier version keeps its header and gets the renamed columns under their old names.
+    """
+    if path.exists():
+        with open(path, newline="") as f:
+            header = next(csv.reader(f))
+        new_names = {old: new for old, new in RENAMED_EVAL_COLUMNS.items() if old in header}
+        rows = [{old: row.get(new) for old, new in new_names.items()} | row for row in rows]
+        with open(path, "a", newline="") as f:
+            csv.DictWriter(f, fieldnames=header, extrasaction="ignore").writerows(rows)
+        return
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=EVAL_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 def make_callbacks(args: Args, run_dir: Path, seeds: list[int], start_wall: float, wall_offset: float):
@@ -341,12 +350,7 @@ def make_callbacks(args: Args, run_dir: Path, seeds: list[int], start_wall: floa
                     flush=True,
                 )
             self.logger.dump(self.num_timesteps)
-            new = not eval_csv.exists()
-            with open(eval_csv, "a", newline="") as f:
-                writer = csv.DictWriter(f, fieldnames=EVAL_COLUMNS, extrasaction="ignore")
-                if new:
-                    writer.writeheader()
-                writer.writerows(rows)
+            append_evaluations(eval_csv, rows)
 
         def _on_training_start(self) -> None:
             if self.num_timesteps == 0 or not eval_csv.exists():
@@ -411,8 +415,7 @@ def _wall_time_at(eval_csv: Path, steps: int) -> float:
     """Training wall time of the run when it reached ``steps`` agent-steps (from its evaluation log)."""
     if not eval_csv.exists():
         return 0.0
-    with open(eval_csv, newline="") as f:
-        times = [float(r["wall_time_s"]) for r in csv.DictReader(f) if int(r["timesteps"]) <= steps]
+    times = [float(r["wall_time_s"]) for r in read_evaluations(eval_csv) if int(r["timesteps"]) <= steps]
     return max(times, default=0.0)
 
 

@@ -21,7 +21,6 @@ Usage (the README's command)::
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 import time
@@ -106,10 +105,9 @@ def plot_learning_curves(models: Sequence[Path], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows_by_model = {}
-    for model in models:
-        with open(model / "evaluations.csv", newline="") as f:
-            rows_by_model[model.name] = list(csv.DictReader(f))
+    from train.ppo import read_evaluations
+
+    rows_by_model = {model.name: read_evaluations(model / "evaluations.csv") for model in models}
     scenarios = list(dict.fromkeys(r["scenario"] for rows in rows_by_model.values() for r in rows))
     fig, axes = plt.subplots(len(models), len(scenarios), figsize=(5.2 * len(scenarios), 3.2 * len(models)), squeeze=False)
     for i, (name, rows) in enumerate(rows_by_model.items()):

@@ -7,7 +7,8 @@ Schema, random and learned policies are compared by exactly the same numbers.
 
 Metrics of one episode
 ----------------------
-Computed from the env's infos only (never from the policy):
+Computed from the env's infos only (never from the policy), by
+:func:`usv_formation_env.episodes.summarize_episode`:
 
 ===========================  ==========================================================  =====
 metric                       per episode                                                 unit
@@ -90,6 +91,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .config import ConfigError, json_safe
+from .episodes import FINAL_WINDOW_S, METRICS
+from .episodes import run_episode as run_summarized_episode
 
 if TYPE_CHECKING:
     from .env.parallel import UsvFormationEnv
@@ -108,23 +111,6 @@ __all__ = [
     "register_policy",
     "run_episode",
 ]
-
-FINAL_WINDOW_S = 10.0
-"""The ``final_*`` metrics average over the last this many seconds of an episode."""
-
-METRICS = (
-    "return",
-    "formation_error_m",
-    "final_formation_error_m",
-    "barycenter_error_m",
-    "final_barycenter_error_m",
-    "min_clearance_m",
-    "clearance_violations",
-    "collisions",
-    "success",
-    "control_effort",
-)
-"""Per-episode metrics, in table order (see the module docstring)."""
 
 METRIC_UNITS = {
     "return": "",
@@ -284,46 +270,21 @@ def run_episode(
 ) -> tuple[dict[str, float], list[np.ndarray]]:
     """One episode of ``policy`` in ``env`` from ``reset(seed=seed)``: its metrics and frames.
 
-    ``frame_every``: keep ``env.render()`` (an "rgb_array" env) after reset, every this
-    many steps and at the end; None keeps no frames.
+    The metrics are :func:`usv_formation_env.episodes.summarize_episode`'s (the
+    :data:`METRICS` and the last step's errors). ``frame_every``: keep ``env.render()``
+    (an "rgb_array" env) after reset, every this many steps and at the end; None keeps
+    no frames.
     """
-    reset = getattr(policy, "reset", None)
-    if callable(reset):
-        reset(seed)
-    observations, infos = env.reset(seed=seed)
-    frames = [env.render()] if frame_every else []
-    cap = env.config.simulation.guidance_steps + 1
-    formation, barycenter = [], []
-    metrics: Mapping[str, Any] = next(iter(infos.values()))["metrics"]
-    steps = 0
-    while env.agents:
-        if steps >= cap:
-            raise RuntimeError(f"the episode of seed {seed} did not end within {cap} steps: the env should truncate it")
-        observations, _, _, _, infos = env.step(policy(observations))
-        steps += 1
-        metrics = next(iter(infos.values()))["metrics"]
-        formation.append(metrics["formation_error_m"])
-        barycenter.append(metrics["barycenter_error_m"])
-        if frame_every and (steps % frame_every == 0 or not env.agents):
+    frames: list[np.ndarray] = []
+    if not frame_every:
+        return run_summarized_episode(env, policy, seed), frames
+
+    def keep_frame(steps: int, _: Any) -> None:
+        if steps % frame_every == 0 or not env.agents:
             frames.append(env.render())
-    if steps == 0:
-        raise RuntimeError("the env ended the episode at reset")
-    # The last FINAL_WINDOW_S of steps, counted in steps (float times would make the edge flaky).
-    final = slice(-max(1, round(FINAL_WINDOW_S / env.config.simulation.guidance_dt)), None)
-    fe, be = np.asarray(formation), np.asarray(barycenter)
-    result = {
-        "return": float(metrics["return"]),
-        "formation_error_m": float(fe.mean()),
-        "final_formation_error_m": float(fe[final].mean()),
-        "barycenter_error_m": float(be.mean()),
-        "final_barycenter_error_m": float(be[final].mean()),
-        "min_clearance_m": float(metrics["episode_min_clearance_m"]),
-        "clearance_violations": float(metrics["clearance_violations"]),
-        "collisions": float(metrics["collisions"]),
-        "success": float(bool(metrics["success"])),
-        "control_effort": float(metrics["mean_control_effort"]),
-    }
-    return result, frames
+
+    metrics = run_summarized_episode(env, policy, seed, on_reset=lambda _: frames.append(env.render()), on_step=keep_frame)
+    return metrics, frames
 
 
 def _slug(text: str) -> str:

@@ -14,15 +14,21 @@ from typing import Any
 import numpy as np
 
 from .config import FleetConfig
+from .episodes import FINAL_WINDOW_S, error_means, final_window
 from .geometry import wrap_angle
 from .guidance.nsb import GuidanceOutput
-from .metrics import barycenter_error, contact_pairs, control_effort, formation_error
+from .metrics import (
+    EpisodeTally,
+    barycenter_error,
+    contact_pairs,
+    control_effort,
+    formation_error,
+    update_tally,
+    vessel_clearance,
+)
 from .simulation import FleetSimulation, FleetState, StepRecord, episode_seeds
 
-__all__ = ["MissionRecord", "MissionRecorder", "run_mission", "summarize"]
-
-FINAL_WINDOW_S = 10.0
-"""Final metrics average over the last this many seconds of the mission."""
+__all__ = ["FINAL_WINDOW_S", "MissionRecord", "MissionRecorder", "run_mission", "summarize"]
 
 
 @dataclass(frozen=True)
@@ -92,7 +98,8 @@ class MissionRecorder:
         self._sim = sim
         self._seeds = list(seeds)
         self._hull = sim.config.vessel.hull_radius
-        self._previous: tuple[np.ndarray, np.ndarray] | None = None
+        self._safe_distance = sim.config.guidance.safe_distance
+        self._tally = EpisodeTally.empty(len(self._seeds), sim.config.n_vessels, sim.world.obstacles.num_obstacles)
         self._rows: dict[str, list[Any]] = {name: [] for name in _STATE_FIELDS + _STEP_FIELDS}
         self._add_state(state)
 
@@ -107,10 +114,11 @@ class MissionRecorder:
     def add(self, guidance: GuidanceOutput, state: FleetState, record: StepRecord) -> None:
         """Record one step: the guidance computed before it, the state after it, what happened in it."""
         ves, obs = contact_pairs(record.min_vessel_distance, record.min_obstacle_distance, self._hull)
-        onsets = ves.sum(axis=(1, 2)) + obs.sum(axis=(1, 2))
-        if self._previous is not None:  # count pairs coming into contact, not steps in contact
-            onsets = (ves & ~self._previous[0]).sum(axis=(1, 2)) + (obs & ~self._previous[1]).sum(axis=(1, 2))
-        self._previous = (ves, obs)
+        effort = control_effort(record.tau_mean_square)
+        clearance = vessel_clearance(record.min_vessel_distance, record.min_obstacle_distance)
+        tally = update_tally(self._tally, ves, obs, clearance, self._safe_distance, effort)
+        onsets = tally.collisions - self._tally.collisions  # pairs coming into contact, not steps in contact
+        self._tally = tally
         self._add_state(state)
         rows = self._rows
         rows["obstacle_error"].append(guidance.obstacle_error)
@@ -118,7 +126,7 @@ class MissionRecorder:
         rows["min_vessel_distance"].append(record.min_vessel_distance.min(axis=-1))
         rows["min_obstacle_distance"].append(record.min_obstacle_distance.min(axis=-1, initial=np.inf))
         rows["collisions"].append(onsets)
-        rows["control_effort"].append(control_effort(record.tau_mean_square))
+        rows["control_effort"].append(effort)
 
     def finish(self) -> MissionRecord:
         """The record of everything added so far."""
@@ -171,9 +179,15 @@ def run_mission(
 
 
 def summarize(record: MissionRecord, episode: int = 0) -> dict[str, Any]:
-    """Episode summary: the keys of ``metrics.json`` (finals average the last 10 s)."""
+    """Episode summary: the keys of ``metrics.json``.
+
+    The ``final_*`` quantities are taken over the final window of the episodes module
+    (:func:`~usv_formation_env.episodes.final_window`: the states after the last 10 s
+    of steps), the final errors by its :func:`~usv_formation_env.episodes.error_means`.
+    """
     b = episode
-    window = record.time >= record.time[-1] - FINAL_WINDOW_S + 1e-9
+    steps = len(record.time) - 1
+    window = np.arange(1 + final_window(steps, record.config.simulation.guidance_dt).start, steps + 1)  # state indices
     pos = record.eta[window, b, :, :2]
     psi = record.eta[window, b, :, 2]
     r = record.nu[window, b, :, 2]
@@ -183,13 +197,14 @@ def summarize(record: MissionRecord, episode: int = 0) -> dict[str, Any]:
     fleet_heading = float(np.angle(np.mean(np.exp(1j * psi))))
     offset = (pos.mean(axis=1) - record.sigma_bd[window, b]).mean(axis=0)
     min_obstacle = float(np.min(record.min_obstacle_distance[:, b]))
+    errors = error_means(record.formation_error[1:, b], record.barycenter_error[1:, b], record.config.simulation.guidance_dt)
     return {
         "seed": record.seeds[b],
         "collisions": int(record.collisions[:, b].sum()),
         "min_vessel_distance_m": float(np.min(record.min_vessel_distance[:, b])),
         "min_obstacle_distance_m": min_obstacle if np.isfinite(min_obstacle) else None,
-        "final_formation_error_m": float(record.formation_error[window, b].mean()),
-        "final_barycenter_error_m": float(record.barycenter_error[window, b].mean()),
+        "final_formation_error_m": errors["final_formation_error_m"],
+        "final_barycenter_error_m": errors["final_barycenter_error_m"],
         "final_barycenter_offset_m": [float(offset[0]), float(offset[1])],
         "final_heading_deg": float(np.degrees(fleet_heading)),
         "final_heading_error_deg": float(np.degrees(np.max(np.abs(wrap_angle(mean_heading - into_current))))),
