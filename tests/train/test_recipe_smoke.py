@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -59,3 +60,19 @@ def test_refuses_to_overwrite_a_run(tiny_residual_run):
     ]
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0 and "--resume" in proc.stderr
+
+
+def test_help_text_comes_from_the_argument_definitions():
+    import dataclasses
+
+    from train.ppo import Args
+
+    wide = {**os.environ, "COLUMNS": "10000"}  # no wrapping inside a help text (argparse breaks lines at hyphens)
+    out = subprocess.run(
+        [sys.executable, "-m", "train.ppo", "--help"], cwd=REPO, capture_output=True, text=True, check=True, env=wide
+    )
+    text = " ".join(out.stdout.split())
+    for field in dataclasses.fields(Args):
+        assert "help" in field.metadata, f"Args.{field.name} has no help: define it with option(default, help)"
+        if field.metadata["help"]:
+            assert " ".join(field.metadata["help"].split()) in text, f"the help of --{field.name.replace('_', '-')} is missing"

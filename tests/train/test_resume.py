@@ -37,3 +37,22 @@ def test_resume_continues_from_the_last_checkpoint(tmp_path, run_training):
     assert set(first_events) < set(events), "the first run's TensorBoard events are kept"
     assert json.loads((run_dir / "throughput.json").read_text())["num_timesteps"] == 1024
     assert (run_dir / "checkpoints" / "ckpt_1024_steps.zip").is_file()
+
+
+def test_evaluation_logs_of_earlier_versions_are_read_and_extended_in_their_columns(tmp_path):
+    from train.ppo import EVAL_COLUMNS, append_evaluations, read_evaluations
+
+    old = [c.replace("mean_last_", "mean_final_") for c in EVAL_COLUMNS]  # the header before the rename
+    path = tmp_path / "evaluations.csv"
+    path.write_text(",".join(old) + "\n" + ",".join(str(k) for k in range(len(old))) + "\n")
+    row = {name: f"new-{name}" for name in EVAL_COLUMNS}
+    append_evaluations(path, [row])
+    assert path.read_text().splitlines()[0] == ",".join(old), "an old log keeps its header"
+    first, second = read_evaluations(path)
+    assert list(first) == list(EVAL_COLUMNS) and first["mean_last_formation_error_m"] == str(
+        old.index("mean_final_formation_error_m")
+    )
+    assert second == row, "rows appended to an old log read back under the new names"
+    fresh = tmp_path / "fresh.csv"
+    append_evaluations(fresh, [row])
+    assert read_evaluations(fresh) == [row]
