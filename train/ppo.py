@@ -100,7 +100,8 @@ class Args:
     seed: int = option(0, "seed of the training episodes, the network initialisation and the sampling")
     max_time: float | None = option(
         None,
-        "override of the training missions' length, s (default: the scenario's); longer missions mean more station keeping per episode, short ones are for smoke tests",
+        "override of the training missions' length, s (default: the scenario's); longer missions mean more "
+        "station keeping per episode, short ones are for smoke tests",
     )
     eval_max_time: float | None = option(None, "override of the evaluation missions' length, s (default: the scenario's)")
     learning_rate: float = option(1e-4)
@@ -123,7 +124,8 @@ class Args:
     net_arch: tuple[int, ...] = option((64, 64), "hidden layers of the actor and of the critic")
     policy_fields: tuple[str, ...] = option(
         ("auto",),
-        "observation fields the networks see: all, fleet (baselines.ppo_features.FLEET_FIELDS) or field names; auto: fleet in residual mode, all in velocity mode",
+        "observation fields the networks see: all, fleet (baselines.ppo_features.FLEET_FIELDS) or field names; "
+        "auto: fleet in residual mode, all in velocity mode",
     )
     norm_obs: bool = option(True, "normalise observations with running statistics (saved with the model)")
     norm_reward: bool = option(True, "scale rewards by a running estimate of the return's std (training only)")
