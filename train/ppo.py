@@ -221,16 +221,20 @@ def make_training_env(args: Args, heldout: set[int], seed_offset: int = 0):
 
 
 def measure_env_throughput(venv, seconds: float = 3.0) -> dict[str, float]:
-    """Agent-steps/s of the training VecEnv alone, zero actions (NSB itself in residual mode)."""
-    venv.reset()
+    """Agent-steps/s of the training VecEnv alone, zero actions (NSB itself in residual mode).
+
+    Stepped by :func:`usv_formation_env.episodes.drive`, the loop the benchmark times.
+    """
+    from usv_formation_env.episodes import drive
+
     actions = np.zeros((venv.num_envs, *venv.action_space.shape), dtype=np.float32)
-    for _ in range(3):  # compile numba's kernels (cached on disk) before timing
-        venv.step(actions)
-    steps = 0
+
+    def policy(_: np.ndarray) -> np.ndarray:
+        return actions
+
+    observations, _ = drive(venv, policy, 3, venv.reset())  # compile numba's kernels (cached on disk) before timing
     start = time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        venv.step(actions)
-        steps += 1
+    _, steps = drive(venv, policy, sys.maxsize, observations, on_step=lambda *_: time.perf_counter() - start >= seconds)
     elapsed = time.perf_counter() - start
     return {"agent_steps_per_s": steps * venv.num_envs / elapsed, "vec_steps_per_s": steps / elapsed, "slots": venv.num_envs}
 

@@ -64,8 +64,9 @@ METRICS = (
 LAST_STEP_METRICS = ("last_formation_error_m", "last_barycenter_error_m")
 """The errors after the last step of an episode, m (see the module docstring)."""
 
-StepOutput = tuple[Any, Any, Any, Any, Any]
-"""What ``env.step`` returns: observations, rewards, terminated, truncated, infos."""
+StepOutput = tuple[Any, ...]
+"""What ``env.step`` returns, observations first: for the ``usv_formation_v0`` envs
+observations, rewards, terminated, truncated, infos."""
 OnStep = Callable[[int, StepOutput], "bool | None"]
 """``on_step(steps, output)``: called after every step with the steps taken so far in the
 call and that step's output; a true return value stops the loop."""
@@ -178,7 +179,9 @@ def drive(
 
     Args:
         env: a ``usv_formation_v0`` PettingZoo env (:func:`usv_formation_env.parallel_env`)
-            or a batched env (:func:`usv_formation_env.batched_env`), already reset.
+            or a batched env (:func:`usv_formation_env.batched_env`), already reset; any
+            other env that restarts its episodes itself and whose ``step`` returns the
+            observations first (e.g. an SB3 ``VecEnv``) is stepped the same way.
         policy: ``policy(observations) -> actions`` in the env's format (an agent dict,
             or an array (B, n, 2)).
         steps: steps to take, >= 0.
