@@ -19,15 +19,33 @@ env-steps per call) and vessel-steps/s (env-steps times the number of agents).
   [-1, 1]; measured with torch's default thread count and with one thread, and the
   faster is compared (which one wins depends on B and on the machine's other load).
 
-MPE and VMAS need the ``bench`` extra (``pip install -e ".[bench]"``); each runs in a
-subprocess of its own so that its thread pools and ours do not share a process. The
-physics differ (MPE and VMAS integrate point masses; this env a 3-DOF vessel model with
-10 RK4 steps, a maneuvering controller and obstacle distances per decision step), so
-the ratios measure what a learner gets per second, not equal work.
+Every sample runs in a fresh process of its own: for each repeat, each measurement
+starts a new interpreter that builds its env, warms it up, runs half a repeat's worth
+of untimed steps and times one repeat, so no library's thread pools, compiled code or
+caches weigh on another's figures, and a slow drift of the machine's load spreads over
+every measurement instead of falling on the last ones. The first sample of a
+measurement sets its step count (calibrated to the plan's seconds per repeat); every
+later sample times that same count.
+
+With :attr:`BenchmarkPlan.baseline_tree` (``usv-formation benchmark --baseline-tree
+PATH``), each measurement of this project is also sampled with ``usv_formation_env``
+imported from another checkout (its worker process starts with ``PYTHONPATH=PATH``, and
+runs this file's harness), interleaved with this tree's samples (the tree that goes
+first alternates between repeats), and the report gives per measurement the ratio
+this tree / baseline tree of the median rates. The workers of this project use only the
+public API (``parallel_env``, ``batched_env``, ``make_config``, ``nsb_action``,
+:class:`baselines.NSBPolicy`), so any checkout that has it can be the baseline; they
+import the package by absolute name inside their bodies, never at the top of this file.
+
+MPE and VMAS need the ``bench`` extra (``pip install -e ".[bench]"``). The physics
+differ (MPE and VMAS integrate point masses; this env a 3-DOF vessel model with 10 RK4
+steps, a maneuvering controller and obstacle distances per decision step), so the
+ratios measure what a learner gets per second, not equal work.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import json
 import math
@@ -44,25 +62,39 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BenchmarkPlan", "machine_info", "run_benchmark"]
+__all__ = ["BenchmarkError", "BenchmarkPlan", "Measurement", "machine_info", "measurements", "run_benchmark", "schedule"]
 
 N_AGENTS = 8
 SCENARIO = "paper2006"
+VMAS_MAX_REPEATS = 3
+"""VMAS at B = 4096 takes long per step; its measurements take at most this many samples."""
+BASELINE_TOLERANCE = 0.05
+"""A measurement is flagged when this tree's median rate is below (1 - this) times the baseline's."""
+WORKER_TIMEOUT_S = 1800.0
+"""Longest a worker process may take (import, first compilation of the kernels, warm-up, one sample)."""
 
 
-@dataclass(frozen=True)
+class BenchmarkError(RuntimeError):
+    """A worker process of this project's measurements failed; the message names the measurement."""
+
+
+@dataclass(frozen=True, kw_only=True)
 class BenchmarkPlan:
-    """What to measure and how long (steps per repeat per measurement)."""
+    """What to measure and how long (steps per repeat per measurement).
+
+    Every field travels to the worker processes (as JSON: tuples become lists and back).
+    """
 
     batch_sizes: tuple[int, ...] = (1, 64, 1024, 4096)
     vessel_counts: tuple[int, ...] = (4, 8, 16, 32, 64)
     repeats: int = 5
     seconds_per_repeat: float = 1.0  # the step count of a measurement is calibrated to this (at least 3 steps)
     competitors: bool = True
+    baseline_tree: str | None = None  # root of another checkout: this project's measurements run against it too
 
     @classmethod
     def quick(cls) -> BenchmarkPlan:
-        """A few seconds: every measurement runs, with tiny budgets (for CI)."""
+        """Tens of seconds: every measurement runs, with tiny budgets (for CI)."""
         return cls(batch_sizes=(1, 64), vessel_counts=(4, 8), repeats=1, seconds_per_repeat=0.05)
 
 
@@ -99,45 +131,20 @@ def machine_info() -> dict[str, Any]:
     }
 
 
-def _timed(step: Callable[[], None], plan: BenchmarkPlan, warmup: int, repeats: int | None = None) -> tuple[int, list[float]]:
-    """(steps per repeat, seconds of each repeat): the warm-up steps, then steps calibrated to the plan's seconds."""
-    for _ in range(warmup):
-        step()
-    steps, start = 0, time.perf_counter()
-    while steps < 3 or time.perf_counter() - start < 0.5 * plan.seconds_per_repeat:
-        step()
-        steps += 1
-    steps = max(3, 2 * steps)  # counted over half a repeat
-    seconds = []
-    repeats = plan.repeats if repeats is None else repeats
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(steps):
-            step()
-        seconds.append(time.perf_counter() - start)
-    return steps, seconds
+# --------------------------------------------------------------------------- worker side (runs in the fresh process)
+@dataclass(frozen=True, kw_only=True)
+class Workload:
+    """An env ready to be stepped: ``step()`` advances it by one call of ``batch`` env-steps."""
+
+    step: Callable[[], None]
+    warmup: int  # untimed calls before the calibration
+    name: str  # the result's ``name``
+    batch: int  # episodes advanced per call
+    agents: int  # agents (vessels) per episode
+    extra: dict[str, Any] = dataclasses.field(default_factory=dict)  # more fields of the result
 
 
-def _result(name: str, seconds: list[float], steps: int, batch: int, agents: int, **extra: Any) -> dict[str, Any]:
-    rates = [steps * batch / s for s in seconds]
-    median = statistics.median(rates)
-    return {
-        "name": name,
-        "batch": batch,
-        "agents": agents,
-        "steps_per_repeat": steps,
-        "repeats": len(seconds),
-        "env_steps_per_s": median,
-        "env_steps_per_s_min": min(rates),
-        "env_steps_per_s_max": max(rates),
-        "vessel_steps_per_s": median * agents,
-        "us_per_vessel_step": 1e6 / (median * agents),
-        **extra,
-    }
-
-
-# --------------------------------------------------------------------------- this project
-def measure_pettingzoo(plan: BenchmarkPlan, policy: str = "random", n_vessels: int = N_AGENTS) -> dict[str, Any]:
+def _pettingzoo_workload(policy: str = "random", n_vessels: int = N_AGENTS) -> Workload:
     """The PettingZoo env, one episode at a time, random or NSB actions."""
     import usv_formation_env as usv
     from baselines import NSBPolicy
@@ -164,15 +171,15 @@ def measure_pettingzoo(plan: BenchmarkPlan, policy: str = "random", n_vessels: i
             actions = nsb(box["obs"])
         box["obs"] = env.step(actions)[0]
 
-    steps, seconds = _timed(step, plan, warmup=20)
-    return _result(f"pettingzoo_{policy}" if policy == "nsb" else "pettingzoo", seconds, steps, 1, n_vessels)
+    name = "pettingzoo_nsb" if policy == "nsb" else "pettingzoo"
+    return Workload(step=step, warmup=20, name=name, batch=1, agents=n_vessels)
 
 
-def measure_batched(plan: BenchmarkPlan, batch: int, policy: str = "random") -> dict[str, Any]:
+def _batched_workload(batch: int, policy: str = "random") -> Workload:
     """The batched env with B episodes (automatic reset), random or NSB actions."""
     import usv_formation_env as usv
 
-    env = usv.batched_env(SCENARIO, num_envs=batch, action_mode="velocity")
+    env = usv.batched_env(scenario=SCENARIO, num_envs=batch, action_mode="velocity")
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     shape = (batch, env.n_vessels, 2)
@@ -181,12 +188,12 @@ def measure_batched(plan: BenchmarkPlan, batch: int, policy: str = "random") -> 
         actions = env.nsb_action() if policy == "nsb" else rng.uniform(-1.0, 1.0, size=shape).astype(np.float32)
         env.step(actions)
 
-    steps, seconds = _timed(step, plan, warmup=2)
-    return _result("batched_nsb" if policy == "nsb" else "batched", seconds, steps, batch, env.n_vessels)
+    name = "batched_nsb" if policy == "nsb" else "batched"
+    return Workload(step=step, warmup=2, name=name, batch=batch, agents=env.n_vessels)
 
 
-# --------------------------------------------------------------------------- competitors (run in subprocesses)
-def _worker_mpe(plan: BenchmarkPlan) -> dict[str, Any]:
+def _mpe_workload() -> Workload:
+    """PettingZoo MPE ``simple_spread`` with N = 8, random discrete actions."""
     from mpe2 import simple_spread_v3
 
     env = simple_spread_v3.parallel_env(N=N_AGENTS)
@@ -200,11 +207,11 @@ def _worker_mpe(plan: BenchmarkPlan) -> dict[str, Any]:
         draws = rng.integers(0, 5, size=len(agents))
         env.step({a: int(draws[i]) for i, a in enumerate(agents)})
 
-    steps, seconds = _timed(step, plan, warmup=20)
-    return _result("mpe_simple_spread", seconds, steps, 1, N_AGENTS)
+    return Workload(step=step, warmup=20, name="mpe_simple_spread", batch=1, agents=N_AGENTS)
 
 
-def _worker_vmas(plan: BenchmarkPlan, batch: int, threads: int | None) -> dict[str, Any]:
+def _vmas_workload(batch: int, threads: int | None) -> Workload:
+    """VMAS ``navigation`` with 8 agents on CPU, random actions in [-1, 1]; ``threads`` None keeps torch's default."""
     import torch
     import vmas
 
@@ -219,20 +226,90 @@ def _worker_vmas(plan: BenchmarkPlan, batch: int, threads: int | None) -> dict[s
             actions = [torch.rand(batch, 2, generator=generator) * 2.0 - 1.0 for _ in range(N_AGENTS)]
             env.step(actions)  # navigation has no episode end of its own (max_steps=None)
 
-    steps, seconds = _timed(step, plan, warmup=2, repeats=max(1, min(plan.repeats, 3)))
-    return _result("vmas_navigation", seconds, steps, batch, N_AGENTS, torch_threads=torch.get_num_threads())
+    extra = {"torch_threads": torch.get_num_threads()}
+    return Workload(step=step, warmup=2, name="vmas_navigation", batch=batch, agents=N_AGENTS, extra=extra)
 
 
-def _run_worker(kind: str, plan: BenchmarkPlan, **kwargs: Any) -> dict[str, Any] | str:
-    """Run a competitor measurement in a fresh interpreter; the result, or the reason it could not run."""
-    payload = json.dumps({"kind": kind, "plan": plan.__dict__, "kwargs": kwargs})
-    proc = subprocess.run(
-        [sys.executable, "-m", "usv_formation_env.benchmark", payload], capture_output=True, text=True, timeout=1800
-    )
-    if proc.returncode != 0:
-        lines = (proc.stderr or proc.stdout).strip().splitlines()
-        return lines[-1] if lines else f"exit status {proc.returncode}"
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+WORKLOADS: dict[str, Callable[..., Workload]] = {
+    "pettingzoo": _pettingzoo_workload,
+    "batched": _batched_workload,
+    "mpe": _mpe_workload,
+    "vmas": _vmas_workload,
+}
+"""The measurement kinds a worker process can run, by name (their keyword arguments travel as JSON)."""
+
+
+def take_sample(workload: Workload, plan: BenchmarkPlan, steps: int | None = None) -> tuple[int, float]:
+    """(steps, seconds) of one timed repeat of ``workload``.
+
+    The warm-up calls, then untimed calls for half the plan's seconds per repeat (at least
+    3: they count the calls a repeat takes, and warm the caches the same way for every
+    sample), then ``steps`` timed calls, or twice the count of that half repeat when
+    ``steps`` is None.
+    """
+    for _ in range(workload.warmup):
+        workload.step()
+    count, start = 0, time.perf_counter()
+    while count < 3 or time.perf_counter() - start < 0.5 * plan.seconds_per_repeat:
+        workload.step()
+        count += 1
+    steps = max(3, 2 * count) if steps is None else steps
+    start = time.perf_counter()
+    for _ in range(steps):
+        workload.step()
+    return steps, time.perf_counter() - start
+
+
+def plan_to_json(plan: BenchmarkPlan) -> dict[str, Any]:
+    """Every field of the plan, JSON-ready (tuples as lists)."""
+    return json.loads(json.dumps(dataclasses.asdict(plan)))
+
+
+def plan_from_json(fields: dict[str, Any]) -> BenchmarkPlan:
+    """The plan that :func:`plan_to_json` wrote (lists back to tuples)."""
+    return BenchmarkPlan(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
+
+
+def _worker_main(argv: Sequence[str]) -> int:
+    """Take one sample of the measurement in ``argv[0]`` (JSON) and print the reply as the last line of stdout."""
+    request = json.loads(argv[0])
+    plan = plan_from_json(request["plan"])
+    workload = WORKLOADS[request["kind"]](**request["args"])
+    steps, seconds = take_sample(workload, plan, request["steps"])
+    package = sys.modules.get("usv_formation_env")
+    reply = {
+        "pid": os.getpid(),
+        "plan": plan_to_json(plan),
+        "package": getattr(package, "__file__", None),
+        "name": workload.name,
+        "batch": workload.batch,
+        "agents": workload.agents,
+        "steps": steps,
+        "seconds": seconds,
+        "extra": workload.extra,
+    }
+    print(json.dumps(reply), flush=True)
+    return 0
+
+
+# --------------------------------------------------------------------------- parent side: what to run, in which order
+@dataclass(frozen=True, kw_only=True)
+class Measurement:
+    """One line of the table: what its worker processes run, how often, and where it goes in the report."""
+
+    label: str  # the printed name, also the key of the comparison with the baseline tree
+    section: str  # the printed heading it sits under
+    kind: str  # a key of WORKLOADS
+    args: tuple[tuple[str, Any], ...] = ()  # keyword arguments of the workload
+    key: tuple[Any, ...]  # where the ratios find it
+    ours: bool = True  # this project's env: sampled against the baseline tree too, and a crash is an error
+    repeats: int
+    unavailable: str | None = None  # why it cannot run here (then it is reported, never run)
+
+
+OURS = "this project (paper2006, 8 vessels, velocity actions):"
+FLEET_SIZE = "cost per vessel-step of the PettingZoo env by fleet size:"
+COMPETITORS = "competitors (8 agents, CPU, random actions):"
 
 
 def _available(module: str) -> bool:
@@ -241,58 +318,215 @@ def _available(module: str) -> bool:
     return importlib.util.find_spec(module) is not None
 
 
-# --------------------------------------------------------------------------- the run
-def run_benchmark(plan: BenchmarkPlan, log: Callable[[str], None] = print) -> dict[str, Any]:
-    """Every measurement of the plan; returns the JSON-ready report (results, ratios, targets)."""
-    report: dict[str, Any] = {"plan": plan.__dict__, "machine": machine_info(), "results": [], "unavailable": {}}
-    results: list[dict[str, Any]] = report["results"]
-
-    def add(result: dict[str, Any] | str, label: str) -> dict[str, Any] | None:
-        if isinstance(result, str):
-            report["unavailable"][label] = result
-            log(f"  {label:<34} not measured: {result}")
-            return None
-        results.append(result)
-        log(
-            f"  {label:<34} {result['env_steps_per_s']:>12,.0f} env-steps/s {result['vessel_steps_per_s']:>14,.0f} vessel-steps/s"
-            f" {result['us_per_vessel_step']:>8.2f} us/vessel-step"
+def measurements(plan: BenchmarkPlan) -> list[Measurement]:
+    """Every measurement of the plan, in the order of the table."""
+    ours = dict(section=OURS, ours=True, repeats=plan.repeats)
+    out = [
+        Measurement(label="PettingZoo env, random", kind="pettingzoo", key=("pettingzoo", "random"), **ours),
+        Measurement(
+            label="PettingZoo env, NSB policy", kind="pettingzoo", args=(("policy", "nsb"),), key=("pettingzoo", "nsb"), **ours
+        ),
+    ]
+    for policy, text in (("random", "random"), ("nsb", "NSB policy")):
+        out += [
+            Measurement(
+                label=f"batched env B={b}, {text}",
+                kind="batched",
+                args=(("batch", b), ("policy", policy)),
+                key=("batched", b, policy),
+                **ours,
+            )
+            for b in plan.batch_sizes
+        ]
+    out += [
+        Measurement(
+            label=f"PettingZoo env, {n} vessels",
+            section=FLEET_SIZE,
+            kind="pettingzoo",
+            args=(("n_vessels", n),),
+            key=("vessels", n),
+            repeats=plan.repeats,
         )
-        return result
+        for n in plan.vessel_counts
+    ]
+    if not plan.competitors:
+        return out
+    rival = dict(section=COMPETITORS, ours=False)
+    missing = {m: None if _available(m) else f'{m} is not installed (pip install -e ".[bench]")' for m in ("mpe2", "vmas")}
+    out.append(
+        Measurement(
+            label="MPE simple_spread N=8", kind="mpe", key=("mpe",), repeats=plan.repeats, unavailable=missing["mpe2"], **rival
+        )
+    )
+    for b in plan.batch_sizes:
+        for threads in (None, 1):
+            out.append(
+                Measurement(
+                    label=f"VMAS navigation B={b}, torch threads {threads or 'default'}",
+                    kind="vmas",
+                    args=(("batch", b), ("threads", threads)),
+                    key=("vmas", b, threads),
+                    repeats=max(1, min(plan.repeats, VMAS_MAX_REPEATS)),
+                    unavailable=missing["vmas"],
+                    **rival,
+                )
+            )
+    return out
 
-    log("this project (paper2006, 8 vessels, velocity actions):")
-    pz = add(measure_pettingzoo(plan), "PettingZoo env, random")
-    pz_nsb = add(measure_pettingzoo(plan, "nsb"), "PettingZoo env, NSB policy")
-    batched = {b: add(measure_batched(plan, b), f"batched env B={b}, random") for b in plan.batch_sizes}
-    batched_nsb = {b: add(measure_batched(plan, b, "nsb"), f"batched env B={b}, NSB policy") for b in plan.batch_sizes}
-    log("cost per vessel-step of the PettingZoo env by fleet size:")
-    vessels = {n: add(measure_pettingzoo(plan, n_vessels=n), f"PettingZoo env, {n} vessels") for n in plan.vessel_counts}
 
-    mpe = None
-    vmas: dict[int, dict[str, Any] | None] = {}
-    if plan.competitors:
-        log("competitors (8 agents, CPU, random actions):")
-        if _available("mpe2"):
-            mpe = add(_run_worker("mpe", plan), "MPE simple_spread N=8")
-        else:
-            add('mpe2 is not installed (pip install -e ".[bench]")', "MPE simple_spread N=8")
-        for b in plan.batch_sizes:
-            if not _available("vmas"):
-                add('vmas is not installed (pip install -e ".[bench]")', f"VMAS navigation B={b}")
-                continue
-            runs = [add(_run_worker("vmas", plan, batch=b, threads=t), f"VMAS navigation B={b}, torch threads {t or 'default'}")
-                    for t in (None, 1)]  # fmt: skip
-            runs = [r for r in runs if r is not None]
-            vmas[b] = max(runs, key=lambda r: r["env_steps_per_s"]) if runs else None
+def schedule(plan_measurements: Sequence[Measurement], trees: int = 1) -> list[tuple[int, int, int]]:
+    """The run order as (repeat, measurement index, tree index): repeat by repeat, every measurement once.
 
+    Tree 0 is this checkout, tree 1 the baseline (this project's measurements only); the
+    tree that goes first alternates between repeats (this tree first in repeat 0, so the
+    first sample of each measurement, which sets its step count, is this tree's).
+    """
+    order = []
+    for repeat in range(max((m.repeats for m in plan_measurements), default=0)):
+        tree_order = range(trees) if repeat % 2 == 0 else range(trees - 1, -1, -1)
+        for index, m in enumerate(plan_measurements):
+            if m.unavailable is None and repeat < m.repeats:
+                order += [(repeat, index, t) for t in (tree_order if m.ours else (0,))]
+    return order
+
+
+# --------------------------------------------------------------------------- parent side: the worker processes
+_BOOT = "import runpy, sys; del sys.path[0]; sys.argv = sys.argv[1:]; runpy.run_path(sys.argv[0], run_name='__main__')"
+"""A worker's ``python -c`` program: this file run by path (not as ``usv_formation_env.benchmark``, so that
+the package comes from ``PYTHONPATH``), without the working directory on ``sys.path``."""
+
+
+def this_tree() -> Path:
+    """The directory that holds the ``usv_formation_env`` package this harness belongs to."""
+    return Path(__file__).resolve().parents[1]
+
+
+def run_worker(m: Measurement, plan: BenchmarkPlan, tree: Path, steps: int | None) -> dict[str, Any] | str:
+    """One sample of ``m`` in a fresh interpreter importing from ``tree``: the reply, or why the worker failed."""
+    request = {"plan": plan_to_json(plan), "kind": m.kind, "args": dict(m.args), "steps": steps}
+    path = [str(tree), *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(path)}
+    command = [sys.executable, "-c", _BOOT, __file__, json.dumps(request)]
+    try:
+        proc = subprocess.run(command, capture_output=True, text=True, timeout=WORKER_TIMEOUT_S, env=env)
+    except subprocess.TimeoutExpired:
+        return f"the worker process took longer than {WORKER_TIMEOUT_S:.0f} s"
+    lines = proc.stdout.strip().splitlines()
+    if proc.returncode != 0 or not lines:
+        tail = " | ".join((proc.stderr or proc.stdout).strip().splitlines()[-3:])
+        return f"the worker process exited with status {proc.returncode}: {tail or 'no output'}"
+    reply = json.loads(lines[-1])
+    if reply["plan"] != request["plan"]:
+        return f"the worker process read another plan: {reply['plan']} instead of {request['plan']}"
+    package = reply["package"]
+    if m.ours and (package is None or not Path(package).resolve().is_relative_to(tree.resolve())):
+        return f"the worker process imported usv_formation_env from {package}, not from {tree}"
+    return reply
+
+
+def collect(
+    plan: BenchmarkPlan, plan_measurements: Sequence[Measurement], trees: Sequence[Path], log: Callable[[str], None] = print
+) -> tuple[list[list[list[dict[str, Any]]]], dict[str, str]]:
+    """Run the :func:`schedule`: (replies[measurement][tree] in repeat order, why each competitor that failed did).
+
+    A failed worker of this project's measurements raises :class:`BenchmarkError` naming the
+    measurement and the tree; a failed competitor is reported and not sampled again.
+    """
+    replies: list[list[list[dict[str, Any]]]] = [[[] for _ in trees] for _ in plan_measurements]
+    failed: dict[str, str] = {}
+    order = schedule(plan_measurements, len(trees))
+    start = time.perf_counter()
+    for position, (repeat, index, t) in enumerate(order):
+        m = plan_measurements[index]
+        if m.label not in failed:
+            first = replies[index][0]
+            reply = run_worker(m, plan, trees[t], first[0]["steps"] if first else None)
+            if isinstance(reply, str) and m.ours:
+                raise BenchmarkError(f"measurement {m.label!r} (repeat {repeat + 1}, tree {trees[t]}) failed: {reply}")
+            if isinstance(reply, str):
+                failed[m.label] = reply
+            else:
+                replies[index][t].append(reply)
+        if position + 1 < len(order) and order[position + 1][0] != repeat:
+            log(f"  repeat {repeat + 1} sampled ({position + 1} worker processes, {time.perf_counter() - start:.0f} s)")
+    return replies, failed
+
+
+# --------------------------------------------------------------------------- parent side: the report
+def _result(m: Measurement, replies: list[dict[str, Any]]) -> dict[str, Any]:
+    first = replies[0]
+    rates = [r["steps"] * r["batch"] / r["seconds"] for r in replies]
+    median = statistics.median(rates)
+    return {
+        "name": first["name"],
+        "batch": first["batch"],
+        "agents": first["agents"],
+        "steps_per_repeat": first["steps"],
+        "repeats": len(replies),
+        "env_steps_per_s": median,
+        "env_steps_per_s_min": min(rates),
+        "env_steps_per_s_max": max(rates),
+        "vessel_steps_per_s": median * first["agents"],
+        "us_per_vessel_step": 1e6 / (median * first["agents"]),
+        **first["extra"],
+        "label": m.label,
+        "env_steps_per_s_samples": rates,
+        "worker_pids": [r["pid"] for r in replies],
+    }
+
+
+def _line(label: str, result: dict[str, Any]) -> str:
+    return (
+        f"  {label:<34} {result['env_steps_per_s']:>12,.0f} env-steps/s {result['vessel_steps_per_s']:>14,.0f} vessel-steps/s"
+        f" {result['us_per_vessel_step']:>8.2f} us/vessel-step"
+    )
+
+
+def run_benchmark(plan: BenchmarkPlan, log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Every measurement of the plan; returns the JSON-ready report (results, ratios, targets, baseline)."""
+    trees = [this_tree()]
+    if plan.baseline_tree is not None:
+        baseline = Path(plan.baseline_tree).expanduser().resolve()
+        if not (baseline / "usv_formation_env" / "__init__.py").is_file():
+            from usv_formation_env.config import ConfigError
+
+            raise ConfigError(
+                f"baseline_tree={plan.baseline_tree!r} holds no usv_formation_env package: give the root of another"
+                " checkout (for example one made by `git worktree add /tmp/base COMMIT`)"
+            )
+        trees.append(baseline)
+    report: dict[str, Any] = {"plan": plan_to_json(plan), "machine": machine_info(), "results": [], "unavailable": {}}
+    plan_measurements = measurements(plan)
+    log(f"sampling: one fresh process per measurement and repeat, interleaved ({', '.join(map(str, trees))})")
+    replies, failed = collect(plan, plan_measurements, trees, log)
     report["machine"]["load_average_after"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
-    report["ratios"] = ratios = _ratios(pz, pz_nsb, batched, batched_nsb, vessels, mpe, vmas)
+
+    by_key: dict[tuple[Any, ...], dict[str, Any] | None] = {}
+    section = None
+    for m, samples in zip(plan_measurements, replies):
+        if m.section != section:
+            section = m.section
+            log(section)
+        reason = m.unavailable or failed.get(m.label)
+        if reason is not None:
+            report["unavailable"][m.label] = reason
+            log(f"  {m.label:<34} not measured: {reason}")
+            by_key[m.key] = None
+            continue
+        by_key[m.key] = result = _result(m, samples[0])
+        report["results"].append(result)
+        log(_line(m.label, result))
+
+    report["ratios"] = ratios = _ratios(plan, by_key)
     report["targets"] = targets = _targets(ratios)
     log("ratios:")
     for key, value in ratios.items():
         log(f"  {key:<44} {value:>8.2f}")
-    log("targets (issue 4):")
+    log("targets:")
     for key, (value, bound, met) in targets.items():
         log(f"  {key:<44} {value:>8.2f} (bound {bound}) {'met' if met else 'NOT met'}")
+    if len(trees) > 1:
+        report["baseline"] = _baseline_report(plan_measurements, replies, trees[1], log)
     return report
 
 
@@ -300,7 +534,15 @@ def _rate(result: dict[str, Any] | None) -> float | None:
     return None if result is None else result["env_steps_per_s"]
 
 
-def _ratios(pz, pz_nsb, batched, batched_nsb, vessels, mpe, vmas) -> dict[str, float]:
+def _ratios(plan: BenchmarkPlan, by_key: dict[tuple[Any, ...], dict[str, Any] | None]) -> dict[str, float]:
+    pz, pz_nsb, mpe = by_key.get(("pettingzoo", "random")), by_key.get(("pettingzoo", "nsb")), by_key.get(("mpe",))
+    batched = {b: by_key.get(("batched", b, "random")) for b in plan.batch_sizes}
+    batched_nsb = {b: by_key.get(("batched", b, "nsb")) for b in plan.batch_sizes}
+    vmas = {}
+    for b in plan.batch_sizes:
+        runs = [r for r in (by_key.get(("vmas", b, t)) for t in (None, 1)) if r is not None]
+        vmas[b] = max(runs, key=_rate) if runs else None
+    vessels = {n: by_key.get(("vessels", n)) for n in plan.vessel_counts}
     out: dict[str, float] = {}
     if pz and mpe:
         out["pettingzoo / mpe_simple_spread"] = _rate(pz) / _rate(mpe)
@@ -333,17 +575,57 @@ def _targets(ratios: dict[str, float]) -> dict[str, tuple[float, float, bool]]:
     return out
 
 
+def _baseline_report(
+    plan_measurements: Sequence[Measurement],
+    replies: list[list[list[dict[str, Any]]]],
+    tree: Path,
+    log: Callable[[str], None],
+) -> dict[str, Any]:
+    """This tree's median rate over the baseline tree's, per measurement of this project (1 = as fast)."""
+    results, comparison = [], {}
+    log(f"this tree / baseline tree {tree} (env-steps/s, medians; flagged when slower by more than {BASELINE_TOLERANCE:.0%}):")
+    log(f"  {'':<34} {'this tree':>12} {'baseline':>12} {'ratio':>7}  paired by repeat (min .. max)")
+    for m, samples in zip(plan_measurements, replies):
+        if not m.ours:
+            continue
+        current, base = _result(m, samples[0]), _result(m, samples[1])
+        results.append(base)
+        paired = [c / b for c, b in zip(current["env_steps_per_s_samples"], base["env_steps_per_s_samples"])]
+        ratio = current["env_steps_per_s"] / base["env_steps_per_s"]
+        within = ratio >= 1.0 - BASELINE_TOLERANCE
+        comparison[m.label] = {
+            "this_tree_env_steps_per_s": current["env_steps_per_s"],
+            "baseline_env_steps_per_s": base["env_steps_per_s"],
+            "ratio": ratio,
+            "paired_ratio_median": statistics.median(paired),
+            "paired_ratio_min": min(paired),
+            "paired_ratio_max": max(paired),
+            "within_tolerance": within,
+        }
+        log(
+            f"  {m.label:<34} {current['env_steps_per_s']:>12,.0f} {base['env_steps_per_s']:>12,.0f} {ratio:>7.3f}"
+            f"  {statistics.median(paired):.3f} ({min(paired):.3f} .. {max(paired):.3f}){'' if within else '  SLOWER'}"
+        )
+    slowest = min(comparison, key=lambda label: comparison[label]["ratio"], default=None)
+    verdict = all(c["within_tolerance"] for c in comparison.values())
+    if slowest is not None:
+        log(
+            f"  slowest: {slowest} at {comparison[slowest]['ratio']:.3f}; no measurement slower by more than"
+            f" {BASELINE_TOLERANCE:.0%}: {'met' if verdict else 'NOT met'}"
+        )
+    return {
+        "tree": str(tree),
+        "tolerance": BASELINE_TOLERANCE,
+        "results": results,
+        "comparison": comparison,
+        "slowest": slowest,
+        "within_tolerance": verdict,
+    }
+
+
 def write_json(report: dict[str, Any], path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
-
-
-def _worker_main(argv: Sequence[str]) -> int:
-    spec = json.loads(argv[0])
-    plan = BenchmarkPlan(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec["plan"].items()})
-    result = _worker_mpe(plan) if spec["kind"] == "mpe" else _worker_vmas(plan, **spec["kwargs"])
-    print(json.dumps(result))
-    return 0
 
 
 if __name__ == "__main__":

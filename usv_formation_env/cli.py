@@ -363,6 +363,14 @@ def _add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-competitors", action="store_true", help="skip MPE and VMAS")
     parser.add_argument("--repeats", type=int, default=None, help="timed repeats per measurement (default: 5; quick: 1)")
     parser.add_argument("--seconds", type=float, default=None, help="seconds per repeat (default: 1; quick: 0.05)")
+    parser.add_argument(
+        "--baseline-tree",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="also measure this project's envs with usv_formation_env imported from the checkout at PATH, interleaved,"
+        " and report this tree / baseline per measurement",
+    )
 
 
 def run_benchmark(args: argparse.Namespace) -> int:
@@ -383,6 +391,8 @@ def run_benchmark(args: argparse.Namespace) -> int:
         plan = dataclasses.replace(plan, seconds_per_repeat=args.seconds)
     if args.no_competitors:
         plan = dataclasses.replace(plan, competitors=False)
+    if args.baseline_tree is not None:
+        plan = dataclasses.replace(plan, baseline_tree=str(args.baseline_tree))
     machine = f"{platform_summary()}"
     print(machine, flush=True)
     report = _run(plan, log=lambda line: print(line, flush=True))
