@@ -56,6 +56,7 @@ class _Parallel:
 
 
 def parallel_env(scenario, action_mode, n_vessels=8, **overrides):
+    CRASH_PARALLEL
     _log(f"pettingzoo {n_vessels}")
     return _Parallel(n_vessels)
 
@@ -77,7 +78,7 @@ class _Batched:
 
 
 def batched_env(scenario, num_envs, action_mode):
-    CRASH
+    CRASH_BATCHED
     _log(f"batched {num_envs}")
     return _Batched(num_envs)
 """
@@ -95,11 +96,14 @@ class NSBPolicy:
 """
 
 
-def fake_tree(root: Path, name: str, crash: bool = False) -> Path:
-    """A checkout whose ``usv_formation_env`` logs every env it builds (and whose batched env may crash)."""
+def fake_tree(root: Path, name: str, crash: str = "") -> Path:
+    """A checkout whose ``usv_formation_env`` logs every env it builds; ``crash``: the env that raises ("batched", "parallel")."""
     tree = root / name
-    crash_line = 'raise RuntimeError("the fake batched env is broken")' if crash else "pass"
-    for package, text in {"usv_formation_env": FAKE_PACKAGE.replace("CRASH", crash_line), "baselines": FAKE_BASELINES}.items():
+    source = FAKE_PACKAGE
+    for env in ("batched", "parallel"):
+        line = f'raise RuntimeError("the fake {env} env is broken")' if crash == env else "pass"
+        source = source.replace(f"CRASH_{env.upper()}", line)
+    for package, text in {"usv_formation_env": source, "baselines": FAKE_BASELINES}.items():
         (tree / package).mkdir(parents=True)
         (tree / package / "__init__.py").write_text(text)
     (tree / "mpe2").mkdir()
@@ -173,7 +177,7 @@ def test_each_sample_is_a_fresh_process_of_its_tree_in_schedule_order(tmp_path, 
 
 
 def test_a_crash_of_our_worker_names_the_measurement_and_a_competitors_is_reported(tmp_path, env_log):
-    broken = fake_tree(tmp_path, "broken", crash=True)
+    broken = fake_tree(tmp_path, "broken", crash="batched")
     ms = [m for m in measurements(TINY) if m.key == ("batched", 3, "random")]
     with pytest.raises(BenchmarkError, match=r"'batched env B=3, random'.*status 1.*the fake batched env is broken"):
         collect(TINY, ms, [broken], log=lambda line: None)
@@ -188,6 +192,13 @@ def test_a_baseline_tree_without_the_package_is_refused_before_any_run(tmp_path,
         benchmark.run_benchmark(dataclasses.replace(TINY, baseline_tree=str(tmp_path)), log=lambda line: None)
     assert main(["benchmark", "--quick", "--baseline-tree", str(tmp_path / "nowhere")]) == 2
     assert "baseline_tree" in capsys.readouterr().err
+
+
+def test_the_command_reports_a_crash_in_the_baseline_tree_as_an_error(tmp_path, env_log, capsys):
+    broken = fake_tree(tmp_path, "broken", crash="parallel")
+    assert main(["benchmark", "--quick", "--no-competitors", "--baseline-tree", str(broken)]) == 1
+    err = capsys.readouterr().err
+    assert "'PettingZoo env, random'" in err and str(broken) in err and "the fake parallel env is broken" in err, err
 
 
 def test_quick_run_against_a_baseline_end_to_end(tmp_path):

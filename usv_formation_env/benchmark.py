@@ -74,8 +74,12 @@ WORKER_TIMEOUT_S = 1800.0
 """Longest a worker process may take (import, first compilation of the kernels, warm-up, one sample)."""
 
 
-class BenchmarkError(RuntimeError):
-    """A worker process of this project's measurements failed; the message names the measurement."""
+class BenchmarkError(ChildProcessError):
+    """A worker process of this project's measurements failed; the message names the measurement.
+
+    An ``OSError`` (through ``ChildProcessError``), so the command line reports it as an error
+    message with exit status 1 rather than a traceback.
+    """
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -391,7 +395,10 @@ def schedule(plan_measurements: Sequence[Measurement], trees: int = 1) -> list[t
 
 
 # --------------------------------------------------------------------------- parent side: the worker processes
-_BOOT = "import runpy, sys; del sys.path[0]; sys.argv = sys.argv[1:]; runpy.run_path(sys.argv[0], run_name='__main__')"
+_BOOT = (
+    "import runpy, sys; sys.path[:] = [p for p in sys.path if p not in ('', '.')]; sys.argv = sys.argv[1:];"
+    " runpy.run_path(sys.argv[0], run_name='__main__')"
+)
 """A worker's ``python -c`` program: this file run by path (not as ``usv_formation_env.benchmark``, so that
 the package comes from ``PYTHONPATH``), without the working directory on ``sys.path``."""
 
