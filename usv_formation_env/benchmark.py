@@ -14,7 +14,8 @@ env-steps per call) and vessel-steps/s (env-steps times the number of agents).
 - ``vessels``: cost per vessel-step of the PettingZoo env with 4 ... 64 vessels (the
   formation circle and the start square grow so that the slots stay a safe distance
   apart and the start positions fit).
-- ``mpe``: PettingZoo MPE ``simple_spread`` with N = 8 (mpe2), random discrete actions.
+- ``mpe``: PettingZoo MPE ``simple_spread`` with N = 8 (mpe2; the newest ``simple_spread_vN``
+  it has, named in the result's ``env_id``), random discrete actions.
 - ``vmas``: VMAS ``navigation`` with 8 agents on CPU for each B, random actions in
   [-1, 1]; measured with torch's default thread count and with one thread, and the
   faster is compared (which one wins depends on B and on the machine's other load).
@@ -197,10 +198,15 @@ def _batched_workload(batch: int, policy: str = "random") -> Workload:
 
 
 def _mpe_workload() -> Workload:
-    """PettingZoo MPE ``simple_spread`` with N = 8, random discrete actions."""
-    from mpe2 import simple_spread_v3
+    """PettingZoo MPE ``simple_spread`` with N = 8, random discrete actions (the newest ``simple_spread_vN`` installed)."""
+    import importlib
+    import pkgutil
 
-    env = simple_spread_v3.parallel_env(N=N_AGENTS)
+    import mpe2
+
+    versions = [m.name for m in pkgutil.iter_modules(mpe2.__path__) if m.name.startswith("simple_spread_v")]
+    env_id = max(versions, key=lambda name: int(name.rsplit("_v", 1)[1]))
+    env = importlib.import_module(f"mpe2.{env_id}").parallel_env(N=N_AGENTS)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     agents = env.possible_agents
@@ -211,7 +217,7 @@ def _mpe_workload() -> Workload:
         draws = rng.integers(0, 5, size=len(agents))
         env.step({a: int(draws[i]) for i, a in enumerate(agents)})
 
-    return Workload(step=step, warmup=20, name="mpe_simple_spread", batch=1, agents=N_AGENTS)
+    return Workload(step=step, warmup=20, name="mpe_simple_spread", batch=1, agents=N_AGENTS, extra={"env_id": env_id})
 
 
 def _vmas_workload(batch: int, threads: int | None) -> Workload:
