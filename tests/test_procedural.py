@@ -148,7 +148,9 @@ def test_random_current_direction_and_magnitude():
     direction = np.arctan2(currents[:, 1], currents[:, 0])
     assert np.histogram(direction, bins=4, range=(-np.pi, np.pi))[0].min() > DRAWS / 8, "directions should cover the circle"
     assert all(cfg.obstacles == usv.make_config("paper2006").obstacles for cfg in configs)
-    assert all(dataclasses.replace(cfg, current=base.current) == base for cfg in configs)
+    # The sampled mission differs from the scenario's only in its current (and is a fixed world).
+    assert all(cfg.world_sampler is None for cfg in configs)
+    assert all(dataclasses.replace(cfg, current=base.current, world_sampler=base.world_sampler) == base for cfg in configs)
 
 
 def test_sampled_obstacles_are_added_to_the_configs_own():

@@ -2,6 +2,12 @@
 
 The simulation core (this package without its ``env`` adapters) depends on numpy and
 scipy only.
+
+Every env constructor, :func:`parallel_env`, :func:`batched_env`, :func:`make_vec_env`
+and the Gymnasium id ``usv_formation_env/Centralized-v0``, takes the same scenario
+arguments with the same default (``scenario=None``: ``"paper2006"``), and a config from
+:func:`make_config` carries its scenario's world sampler, so a procedural scenario
+draws the same worlds whether the env is built from its name or from its config.
 """
 
 from __future__ import annotations
@@ -15,8 +21,9 @@ from .scenarios import SCENARIOS, make_config, register_scenario
 from .simulation import FleetSimulation, FleetState
 
 if TYPE_CHECKING:
-    from .env.parallel import UsvFormationEnv, WorldSampler
+    from .env.parallel import UsvFormationEnv
     from .env.sb3 import VesselSlotVecEnv
+    from .world import WorldSampler
 
 __all__ = [
     "SCENARIOS",
@@ -59,7 +66,7 @@ def parallel_env(
 
 
 def make_vec_env(
-    scenario: str | None = "paper2006",
+    scenario: str | None = None,
     num_envs: int = 1,
     action_mode: str | None = None,
     seed: int | None = None,

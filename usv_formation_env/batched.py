@@ -12,11 +12,21 @@ the core only.
 
 Creating
 --------
-``usv_formation_env.batched_env(scenario="paper2006", num_envs=B, action_mode="velocity",
+``usv_formation_env.batched_env(scenario=None, num_envs=B, action_mode=None,
 config=None, world_sampler=None, exclude_seeds=None, autoreset=True, **overrides)``
-takes the arguments of ``usv_formation_env.parallel_env`` (scenario, keyword overrides
-of :func:`~usv_formation_env.make_config`, a ready config, a world sampler; a
-procedural scenario's registered sampler draws every episode's world) plus:
+takes the arguments of ``usv_formation_env.parallel_env``, with the same defaults:
+
+- ``scenario``: a name of ``usv_formation_env.SCENARIOS``; None (the default) is
+  ``"paper2006"`` (:data:`~usv_formation_env.scenarios.DEFAULT_SCENARIO`), and must stay
+  None with a ready config;
+- ``overrides``: the keyword overrides of :func:`~usv_formation_env.make_config`;
+- ``config``: a ready :class:`~usv_formation_env.config.FleetConfig` instead of a scenario
+  and overrides, or a nested mapping applied after the overrides;
+- ``action_mode``: None keeps ``config.env.action_mode`` (default ``"velocity"``);
+- ``world_sampler``: ``f(config, rng) -> World`` drawing every episode's world; None
+  keeps ``config.world_sampler``, which :func:`~usv_formation_env.make_config` sets for a
+  procedural scenario, so a scenario name and its ``make_config`` config draw the same
+  worlds for the same seeds;
 
 - ``num_envs``: B, the number of episodes stepped together;
 - ``exclude_seeds``: episode seeds never to run (e.g. held-out evaluation seeds); a
@@ -62,7 +72,7 @@ episode.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import replace
 from typing import Any
 
@@ -76,21 +86,23 @@ from .metrics import EpisodeTally, barycenter_error, formation_error, vessel_cle
 from .observation import Layout, build_observations, build_state, observation_layout, state_layout
 from .obstacles import closest_obstacle_points
 from .reward import REWARD_TERMS, RewardOutput, score_step
-from .scenarios import make_config, world_sampler_for
+from .scenarios import DEFAULT_SCENARIO, make_config
 from .simulation import FleetSimulation, FleetState, StepRecord
-from .world import World, episode_world_rng
+from .world import World, WorldSampler, episode_world_rng
 
 __all__ = [
+    "INT_METRICS",
     "METRICS",
     "SEED_BOUND",
     "BatchedFleetEnv",
     "WorldSampler",
     "batched_env",
+    "check_action_array",
+    "check_seed",
     "episode_world_rng",
     "resolve_config",
 ]
 
-WorldSampler = Callable[[FleetConfig, np.random.Generator], World]
 SEED_BOUND = 2**31 - 1
 """Seeds drawn for unseeded episodes lie in [0, SEED_BOUND)."""
 METRICS = (
@@ -109,6 +121,10 @@ METRICS = (
 )
 """Names of ``infos["metrics"]``, documented in :mod:`usv_formation_env.env.parallel`."""
 ACTION_SIZE = 2
+ACTION_SPACE = f"Box(-1.0, 1.0, ({ACTION_SIZE},), float32)"
+"""The action space of one vessel in every action mode, as Gymnasium prints it."""
+INT_METRICS = frozenset({"clearance_violations", "contacts", "collisions"})
+"""The integer-valued names of :data:`METRICS` (counts); ``success`` is bool, the others float."""
 
 
 def resolve_config(
@@ -116,8 +132,10 @@ def resolve_config(
 ) -> FleetConfig:
     """The mission config of an env's ``scenario``, ``config`` and keyword overrides.
 
+    ``scenario`` None is :data:`~usv_formation_env.scenarios.DEFAULT_SCENARIO`.
     ``config`` is a ready :class:`FleetConfig` (then neither a scenario nor overrides may
-    be given) or a nested mapping applied after the overrides.
+    be given) or a nested mapping applied after the overrides. The result carries the
+    scenario's world sampler (see :func:`~usv_formation_env.make_config`).
     """
     if isinstance(config, FleetConfig):
         if scenario is not None or overrides:
@@ -128,7 +146,7 @@ def resolve_config(
         return config
     if scenario is not None and not isinstance(scenario, str):
         raise ConfigError(f"scenario={scenario!r} must be a scenario name (a str)")
-    cfg = make_config("paper2006" if scenario is None else scenario, **overrides)
+    cfg = make_config(DEFAULT_SCENARIO if scenario is None else scenario, **overrides)
     if config is None:
         return cfg
     if not isinstance(config, Mapping):
@@ -136,23 +154,21 @@ def resolve_config(
     return config_from_dict(config, base=cfg)
 
 
-def env_config_and_sampler(
+def env_config(
     scenario: str | None,
     action_mode: str | None,
     config: FleetConfig | Mapping[str, Any] | None,
-    world_sampler: WorldSampler | None,
     overrides: Mapping[str, Any],
-) -> tuple[FleetConfig, WorldSampler | None]:
-    """The config and world sampler that every env constructor builds from its arguments."""
+) -> FleetConfig:
+    """The config that every env constructor builds from its arguments (see :func:`resolve_config`)."""
     cfg = resolve_config(scenario, config, **overrides)
     if action_mode is not None:
         cfg = replace(cfg, env=replace(cfg.env, action_mode=action_mode))
-    if world_sampler is None and scenario is not None and not isinstance(config, FleetConfig):
-        world_sampler = world_sampler_for(scenario)
-    return cfg, world_sampler
+    return cfg
 
 
-def _check_seed(seed: Any, what: str = "seed") -> int | None:
+def check_seed(seed: Any, what: str = "seed") -> int | None:
+    """``seed`` as an int, or None; anything but None or a non-negative integer raises ``ValueError``."""
     if seed is None:
         return None
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
@@ -160,8 +176,41 @@ def _check_seed(seed: Any, what: str = "seed") -> int | None:
     return int(seed)
 
 
+def check_action_array(actions: Any, shape: tuple[int, ...], subject: str, name: str, shape_text: str) -> np.ndarray:
+    """``actions`` as a float32 array of ``shape`` with every value in [-1, 1]; else ``ValueError``.
+
+    NaN, inf, a non-numeric dtype (bool and complex included), a wrong shape or a value
+    outside [-1, 1] is rejected, not clipped. The message calls the array ``subject``
+    ("action array"), writes the expected shape as ``shape_text``, and names the first
+    bad action (the last axis holds one action [a0, a1]) as ``name[b, i]``, or ``name``
+    for a single action.
+    """
+    try:
+        raw = np.asarray(actions)
+    except (TypeError, ValueError):  # e.g. ragged nested lists
+        raw = np.asarray(None, dtype=object)
+    if raw.dtype.kind not in "fiu":
+        raise ValueError(
+            f"{subject} has dtype {raw.dtype}: expected real numbers, a float32 array of shape {shape_text} in [-1, 1]"
+        )
+    if raw.shape != shape:
+        raise ValueError(f"{subject} has shape {raw.shape}: expected {shape_text}")
+    value = raw.astype(np.float32, copy=False)
+    inside = (value >= np.float32(-1.0)) & (value <= np.float32(1.0))  # False for NaN too
+    if not inside.all():
+        index = tuple(int(k) for k in np.argwhere(~inside.all(axis=-1))[0])
+        where = f"{name}[{', '.join(map(str, index))}]" if index else name
+        if not np.all(np.isfinite(value[index])):
+            raise ValueError(f"{where} = {raw[index]!r} is not finite (NaN or inf): expected values in [-1, 1]")
+        raise ValueError(
+            f"{where} = {raw[index]!r} lies outside the action space {ACTION_SPACE}: out-of-range actions are "
+            "rejected, not clipped; squash the policy output into [-1, 1] (tanh or np.clip)"
+        )
+    return value
+
+
 def batched_env(
-    scenario: str | None = "paper2006",
+    scenario: str | None = None,
     num_envs: int = 1,
     action_mode: str | None = None,
     config: FleetConfig | Mapping[str, Any] | None = None,
@@ -171,10 +220,8 @@ def batched_env(
     **overrides: Any,
 ) -> BatchedFleetEnv:
     """B = ``num_envs`` episodes stepped together (arguments: see the module docstring)."""
-    if isinstance(config, FleetConfig) and scenario == "paper2006" and not overrides:
-        scenario = None  # the default scenario name does not conflict with a ready config
-    cfg, sampler = env_config_and_sampler(scenario, action_mode, config, world_sampler, overrides)
-    return BatchedFleetEnv(cfg, num_envs=num_envs, world_sampler=sampler, exclude_seeds=exclude_seeds, autoreset=autoreset)
+    cfg = env_config(scenario, action_mode, config, overrides)
+    return BatchedFleetEnv(cfg, num_envs=num_envs, world_sampler=world_sampler, exclude_seeds=exclude_seeds, autoreset=autoreset)
 
 
 class BatchedFleetEnv:
@@ -184,7 +231,8 @@ class BatchedFleetEnv:
         config: the mission (``config.env`` holds the env settings).
         num_envs: B.
         world_sampler: draws each episode's world, ``f(config, rng) -> World`` (batch of
-            one); None: the config's fixed world.
+            one); it replaces ``config.world_sampler`` (``self.config`` then holds it).
+            None: ``config.world_sampler``, or the config's fixed world if that is None.
         exclude_seeds: episode seeds never to run.
         autoreset: restart finished episodes in the step that finishes them.
     """
@@ -201,15 +249,17 @@ class BatchedFleetEnv:
             raise TypeError(f"config must be a FleetConfig, got {type(config).__name__}; build one with make_config()")
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r} is invalid: must be an integer >= 1")
-        if world_sampler is not None and not callable(world_sampler):
-            raise TypeError(f"world_sampler={world_sampler!r} must be callable as f(config, rng) -> World, or None")
+        if world_sampler is not None:
+            if not callable(world_sampler):
+                raise TypeError(f"world_sampler={world_sampler!r} must be callable as f(config, rng) -> World, or None")
+            config = replace(config, world_sampler=world_sampler)
         self.config = config
         self.num_envs = int(num_envs)
         self.n_vessels = config.n_vessels
         self.action_mode = config.env.action_mode
         self.autoreset = bool(autoreset)
-        self.exclude_seeds = frozenset(_check_seed(s, "exclude_seeds entry") for s in (exclude_seeds or ()))
-        self._world_sampler = world_sampler
+        self.exclude_seeds = frozenset(check_seed(s, "exclude_seeds entry") for s in (exclude_seeds or ()))
+        self._world_sampler = config.world_sampler
         self.observation_layout: Layout = observation_layout(config.env, include_nsb=self.action_mode == "residual")
         self.state_layout: Layout = state_layout(config)
         self.obs_dim = self.observation_layout.size
@@ -312,7 +362,7 @@ class BatchedFleetEnv:
 
     def _requested_seeds(self, seed: Any) -> list[int | None]:
         if seed is None or isinstance(seed, int | np.integer | bool):
-            first = _check_seed(seed)
+            first = check_seed(seed)
             return [None if first is None else first + b for b in range(self.num_envs)]
         try:
             seeds = list(seed)
@@ -322,7 +372,7 @@ class BatchedFleetEnv:
             ) from None
         if len(seeds) != self.num_envs:
             raise ValueError(f"got {len(seeds)} seeds for num_envs={self.num_envs} episodes")
-        return [_check_seed(s, f"seed[{b}]") for b, s in enumerate(seeds)]
+        return [check_seed(s, f"seed[{b}]") for b, s in enumerate(seeds)]
 
     def _sample_worlds(self, seeds: Sequence[int]) -> list[World]:
         worlds = []
@@ -403,28 +453,7 @@ class BatchedFleetEnv:
     def check_actions(self, actions: Any) -> np.ndarray:
         """``actions`` as a float32 array (B, n, 2) after the checks of the module docstring."""
         expected = (self.num_envs, self.n_vessels, ACTION_SIZE)
-        try:
-            raw = np.asarray(actions)
-        except (TypeError, ValueError):  # e.g. ragged nested lists
-            raw = np.asarray(None, dtype=object)
-        if raw.dtype.kind not in "fiu":
-            raise ValueError(
-                f"actions have dtype {raw.dtype}: expected real numbers, a float32 array of shape "
-                f"(num_envs, n_vessels, 2) = {expected} in [-1, 1]"
-            )
-        if raw.shape != expected:
-            raise ValueError(f"actions have shape {raw.shape}: expected (num_envs, n_vessels, 2) = {expected}")
-        value = raw.astype(np.float32, copy=False)
-        inside = (value >= np.float32(-1.0)) & (value <= np.float32(1.0))  # False for NaN too
-        if not inside.all():
-            b, i = (int(k) for k in np.argwhere(~inside.all(axis=-1))[0])
-            if not np.all(np.isfinite(value[b, i])):
-                raise ValueError(f"actions[{b}, {i}] = {raw[b, i]!r} is not finite (NaN or inf): expected values in [-1, 1]")
-            raise ValueError(
-                f"actions[{b}, {i}] = {raw[b, i]!r} lies outside the action space Box(-1.0, 1.0, (2,), float32): "
-                "out-of-range actions are rejected, not clipped; squash the policy output into [-1, 1] (tanh or np.clip)"
-            )
-        return value
+        return check_action_array(actions, expected, "action array", "actions", f"(num_envs, n_vessels, 2) = {expected}")
 
     def _decode(self, action: np.ndarray) -> tuple[np.ndarray, bool]:
         env = self.config.env

@@ -59,6 +59,7 @@ class BenchmarkPlan:
     repeats: int = 5
     seconds_per_repeat: float = 1.0  # the step count of a measurement is calibrated to this (at least 3 steps)
     competitors: bool = True
+    overrides: tuple[str, ...] = ()  # KEY=VALUE config changes of every env measured here (the CLI's --set)
 
     @classmethod
     def quick(cls) -> BenchmarkPlan:
@@ -137,6 +138,14 @@ def _result(name: str, seconds: list[float], steps: int, batch: int, agents: int
 
 
 # --------------------------------------------------------------------------- this project
+def _config(plan: BenchmarkPlan, **mission: Any) -> Any:
+    """The benchmark scenario with the keyword overrides ``mission``, then the plan's ``KEY=VALUE`` overrides."""
+    from .config import apply_overrides
+    from .scenarios import make_config
+
+    return apply_overrides(make_config(SCENARIO, **mission), plan.overrides)
+
+
 def measure_pettingzoo(plan: BenchmarkPlan, policy: str = "random", n_vessels: int = N_AGENTS) -> dict[str, Any]:
     """The PettingZoo env, one episode at a time, random or NSB actions."""
     import usv_formation_env as usv
@@ -148,7 +157,7 @@ def measure_pettingzoo(plan: BenchmarkPlan, policy: str = "random", n_vessels: i
         size = max(base.formation.size, 1.2 * n_vessels * base.guidance.safe_distance / (2 * math.pi))
         spread = max(base.initial.spread, base.initial.spread * math.sqrt(n_vessels / N_AGENTS))
         overrides = {"n_vessels": n_vessels, "formation": {"size": size}, "config": {"initial": {"spread": spread}}}
-    env = usv.parallel_env(SCENARIO, action_mode="velocity", **overrides)
+    env = usv.parallel_env(config=_config(plan, **overrides), action_mode="velocity")
     rng = np.random.default_rng(0)
     agents = env.possible_agents
     nsb = NSBPolicy(env) if policy == "nsb" else None
@@ -172,7 +181,7 @@ def measure_batched(plan: BenchmarkPlan, batch: int, policy: str = "random") -> 
     """The batched env with B episodes (automatic reset), random or NSB actions."""
     import usv_formation_env as usv
 
-    env = usv.batched_env(SCENARIO, num_envs=batch, action_mode="velocity")
+    env = usv.batched_env(config=_config(plan), num_envs=batch, action_mode="velocity")
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     shape = (batch, env.n_vessels, 2)

@@ -5,16 +5,20 @@ Commands:
 - ``reproduce --out DIR [--seed S] [--scenario NAME] [--no-animation] [--max-time T]``:
   runs the scenario (default: the paper's case study ``paper2006``) under NSB guidance
   and writes the paper's Figs. 3-7 as PNG, ``mission.gif`` and ``metrics.json`` into DIR.
-- ``check [--scenario NAME] [--seeds N] [--first-seed S] [--set KEY=VALUE ...] [--json PATH]``:
+- ``check [--scenario NAME] [--seeds N] [--first-seed S] [--json PATH]``:
   runs N seeds in one batch and applies the acceptance checks of
-  :mod:`usv_formation_env.acceptance`; exit status 1 if any seed fails one. A procedural
-  scenario runs seed by seed, each in the world the env draws for that seed. ``--set``
-  changes one config field, e.g. ``--set guidance.activation=set_based --set n_vessels=12``.
+  :mod:`usv_formation_env.acceptance`; exit status 1 if any seed fails one.
 - ``evaluate --policy NAME ... --scenario NAME ... --episodes K --seed S [--json PATH]
   [--csv PATH] [--plot PATH] [--video-episodes N --video-dir DIR]``: scores policies on
   the same seeds through the PettingZoo env (:mod:`usv_formation_env.evaluation`).
 - ``benchmark [--quick] [--json PATH] [--no-competitors]``: env-steps/s of the
   PettingZoo and batched envs beside MPE and VMAS (:mod:`usv_formation_env.benchmark`).
+
+Every command that runs missions takes ``--set KEY=VALUE`` (repeatable), which changes
+one config field of the scenario (:func:`~usv_formation_env.config.apply_overrides`),
+e.g. ``--set guidance.activation=set_based --set n_vessels=12``; the overrides are
+recorded in the command's JSON output (``"overrides"``). A procedural scenario runs
+every seed in the world the env draws for that seed, overrides included.
 
 Adding a command: write ``add_arguments(parser)`` and ``run(args) -> exit code`` (import
 heavy dependencies inside ``run``) and add a :class:`Command` to :data:`COMMANDS`.
@@ -34,11 +38,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from .config import ConfigError, FleetConfig, config_from_dict, config_to_dict, json_safe
+from .config import ConfigError, apply_overrides, config_to_dict, json_safe
+from .procedural import episode_config
 from .render import PlotDependencyError
-from .scenarios import SCENARIOS, make_config, world_sampler_for
+from .scenarios import DEFAULT_SCENARIO, SCENARIOS, make_config
 
-__all__ = ["COMMANDS", "Command", "build_parser", "main", "progress_reporter"]
+__all__ = ["COMMANDS", "Command", "apply_overrides", "build_parser", "main", "progress_reporter"]
 
 PROG = "usv-formation"
 
@@ -120,6 +125,27 @@ def _print_summary(metrics: dict[str, Any], stream: TextIO) -> None:
         print(f"  {name:<{width}}  {value}", file=stream)
 
 
+def _write_json(path: Path, payload: Any) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(json_safe(payload), indent=2, allow_nan=False) + "\n")
+
+
+def _add_set_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="change a config field: a dotted path (guidance.activation, n_vessels, controller.k_p3) and a "
+        "JSON value or a bare string; repeatable",
+    )
+
+
+def _scenario_help(default: str) -> str:
+    return f"registered scenario (default: {default}; known: {', '.join(SCENARIOS)})"
+
+
 def _add_max_time_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-time",
@@ -134,13 +160,10 @@ def _add_max_time_argument(parser: argparse.ArgumentParser) -> None:
 def _add_reproduce_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=Path, help="output directory (created if missing)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random initial configuration (default: 0)")
-    parser.add_argument(
-        "--scenario",
-        default="paper2006",
-        help=f"registered scenario (default: paper2006; known: {', '.join(SCENARIOS)})",
-    )
+    parser.add_argument("--scenario", default=DEFAULT_SCENARIO, help=_scenario_help(DEFAULT_SCENARIO))
     parser.add_argument("--no-animation", action="store_true", help="skip mission.gif")
     _add_max_time_argument(parser)
+    _add_set_argument(parser)
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
@@ -149,25 +172,26 @@ def run_reproduce(args: argparse.Namespace) -> int:
     from .rollout import run_mission, summarize
 
     start = time.perf_counter()
-    overrides = {} if args.max_time is None else {"max_time": args.max_time}
-    config = make_config(args.scenario, **overrides)
+    mission = {} if args.max_time is None else {"max_time": args.max_time}
+    config = apply_overrides(make_config(args.scenario, **mission), args.overrides)
     require_matplotlib()  # fail before simulating, not after
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
 
     with progress_reporter(f"{args.scenario} seed {args.seed}") as progress:
         sim_start = time.perf_counter()
-        record = run_mission(config, seed=args.seed, progress=progress)
+        episode = episode_config(config.world_sampler, config, args.seed)  # config itself for a fixed world
+        record = run_mission(episode, seed=args.seed, progress=progress)
         sim_seconds = time.perf_counter() - sim_start
     print(f"rendering figures{'' if args.no_animation else ' and the animation'} into {out} ...", file=sys.stderr, flush=True)
     files = save_paper_figures(record, out, animation=not args.no_animation, label=args.scenario)
 
-    metrics = {"scenario": args.scenario, **summarize(record), "seed": args.seed}
+    metrics = {"scenario": args.scenario, "overrides": list(args.overrides), **summarize(record), "seed": args.seed}
     metrics["wall_time_s"] = time.perf_counter() - start
     metrics["timings_s"] = {"simulation": sim_seconds, **{key: f.seconds for key, f in files.items()}}
     metrics["config"] = config_to_dict(config)
     metrics_path = out / "metrics.json"
-    metrics_path.write_text(json.dumps(json_safe(metrics), indent=2, allow_nan=False) + "\n")
+    _write_json(metrics_path, metrics)
 
     n_steps = len(record.time) - 1
     print(
@@ -183,40 +207,11 @@ def run_reproduce(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------------------- check
 def _add_check_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", default="paper2006", help="registered scenario (default: paper2006)")
+    parser.add_argument("--scenario", default=DEFAULT_SCENARIO, help=_scenario_help(DEFAULT_SCENARIO))
     parser.add_argument("--seeds", type=int, default=20, help="number of seeds (default: 20)")
     parser.add_argument("--first-seed", type=int, default=0, help="first seed; seeds are consecutive (default: 0)")
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="change a config field: a dotted path (guidance.activation, n_vessels, controller.k_p3) and a "
-        "JSON value or a bare string; repeatable",
-    )
+    _add_set_argument(parser)
     parser.add_argument("--json", type=Path, default=None, help="write per-seed results and the verdict as JSON")
-
-
-def apply_overrides(config: FleetConfig, overrides: Sequence[str]) -> FleetConfig:
-    """``config`` with ``KEY=VALUE`` overrides (dotted section paths, JSON values; a bare word is a string)."""
-    nested: dict[str, Any] = {}
-    for item in overrides:
-        key, sep, raw = item.partition("=")
-        if not sep or not key or any(not part for part in key.split(".")):
-            raise ConfigError(f"--set {item!r} is invalid: expected KEY=VALUE, e.g. guidance.activation=set_based")
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        *sections, field = key.split(".")
-        node = nested
-        for section in sections:
-            node = node.setdefault(section, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"--set {item!r} conflicts with an earlier --set of {section!r}")
-        node[field] = value
-    return config_from_dict(nested, base=config) if nested else config
 
 
 def run_check(args: argparse.Namespace) -> int:
@@ -229,18 +224,15 @@ def run_check(args: argparse.Namespace) -> int:
     config = apply_overrides(make_config(args.scenario), args.overrides)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     start = time.perf_counter()
-    sampler = world_sampler_for(args.scenario)
-    if sampler is None:
+    if config.world_sampler is None:
         with progress_reporter(f"{args.scenario}, {len(seeds)} seeds") as progress:
             record = run_mission(config, seed=seeds, progress=progress)
         results = check_mission(record)
     else:  # a procedural scenario: each seed has its own world, drawn as the env draws it
-        from .procedural import episode_config
-
         results = []
         with progress_reporter(f"{args.scenario}, {len(seeds)} seeds") as progress:
             for k, seed in enumerate(seeds):
-                record = run_mission(episode_config(sampler, config, seed), seed=seed)
+                record = run_mission(episode_config(config.world_sampler, config, seed), seed=seed)
                 results.extend(check_mission(record))
                 progress(k + 1, len(seeds))
     names = list(results[0]["checks"])
@@ -261,7 +253,6 @@ def run_check(args: argparse.Namespace) -> int:
         f"expected barycenter offset {expected} along w; {time.perf_counter() - start:.1f} s"
     )
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         payload = {
             "scenario": args.scenario,
             "overrides": list(args.overrides),
@@ -270,7 +261,7 @@ def run_check(args: argparse.Namespace) -> int:
             "passed": passed,
             "episodes": results,
         }
-        args.json.write_text(json.dumps(json_safe(payload), indent=2, allow_nan=False) + "\n")
+        _write_json(args.json, payload)
     return 0 if passed else 1
 
 
@@ -290,7 +281,7 @@ def _add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=None,
         metavar="NAME",
-        help=f"scenario, repeatable (default: paper2006; known: {', '.join(SCENARIOS)})",
+        help=f"scenario, repeatable (default: {DEFAULT_SCENARIO}; known: {', '.join(SCENARIOS)})",
     )
     parser.add_argument("--episodes", type=int, default=20, help="episodes per policy and scenario (default: 20)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first episode; seeds are consecutive (default: 0)")
@@ -300,6 +291,7 @@ def _add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--video-episodes", type=int, default=0, metavar="N", help="GIFs of the first N episodes of each policy")
     parser.add_argument("--video-dir", type=Path, default=None, help="directory of the GIFs (with --video-episodes)")
     _add_max_time_argument(parser)
+    _add_set_argument(parser)
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
@@ -317,7 +309,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
         require_matplotlib()  # fail before simulating, not after
     policies = args.policy or ["nsb", "motor_schema", "random"]
-    scenarios = args.scenario or ["paper2006"]
+    scenarios = args.scenario or [DEFAULT_SCENARIO]
     seeds = list(range(args.seed, args.seed + args.episodes))
     start = time.perf_counter()
     try:
@@ -327,6 +319,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
                 scenarios,
                 seeds,
                 max_time=args.max_time,
+                overrides=args.overrides,
                 progress=progress,
                 video_episodes=args.video_episodes,
                 video_dir=args.video_dir,
@@ -343,7 +336,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         times = ", ".join(f"{p} {result.seconds[(scenario, p)]:.1f} s" for p in policies)
         print(f"\nwall time: {times}")
     if args.json is not None:
-        result.write_json(args.json)
+        _write_json(args.json, {**result.to_json(), "overrides": list(args.overrides)})
     if args.csv is not None:
         result.write_csv(args.csv)
     if args.plot is not None:
@@ -363,16 +356,19 @@ def _add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-competitors", action="store_true", help="skip MPE and VMAS")
     parser.add_argument("--repeats", type=int, default=None, help="timed repeats per measurement (default: 5; quick: 1)")
     parser.add_argument("--seconds", type=float, default=None, help="seconds per repeat (default: 1; quick: 0.05)")
+    _add_set_argument(parser)
 
 
 def run_benchmark(args: argparse.Namespace) -> int:
     """Measure the envs' throughput (and MPE's and VMAS's when the bench extra is installed)."""
     import dataclasses
 
-    from .benchmark import BenchmarkPlan, write_json
+    from .benchmark import SCENARIO, BenchmarkPlan, write_json
     from .benchmark import run_benchmark as _run
 
+    apply_overrides(make_config(SCENARIO), args.overrides)  # fail on a bad override before measuring
     plan = BenchmarkPlan.quick() if args.quick else BenchmarkPlan()
+    plan = dataclasses.replace(plan, overrides=tuple(args.overrides))
     if args.repeats is not None:
         if args.repeats < 1:
             raise ConfigError(f"--repeats={args.repeats} is invalid: must be >= 1")
@@ -386,7 +382,9 @@ def run_benchmark(args: argparse.Namespace) -> int:
     machine = f"{platform_summary()}"
     print(machine, flush=True)
     report = _run(plan, log=lambda line: print(line, flush=True))
-    report["command"] = "usv-formation benchmark" + (" --quick" if args.quick else "")
+    report["command"] = (
+        "usv-formation benchmark" + (" --quick" if args.quick else "") + "".join(f" --set {o}" for o in args.overrides)
+    )
     if args.json is not None:
         write_json(json_safe(report), args.json)
         print(f"wrote {args.json}")

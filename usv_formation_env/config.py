@@ -14,8 +14,9 @@ and the docstring says so.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -38,11 +39,13 @@ __all__ = [
     "SegmentObstacle",
     "SimulationConfig",
     "VesselConfig",
+    "apply_overrides",
     "config_from_dict",
     "config_to_dict",
     "json_safe",
     "obstacle_from_dict",
     "paper_controller",
+    "world_sampler_type",
 ]
 
 
@@ -501,6 +504,12 @@ class FleetConfig:
         current: constant environmental force w (north, east) in NED, N
             (paper: [-10, -30] N, from sea current and wind).
         obstacles: environmental obstacles.
+        world_sampler: None for a fixed world (``current`` and ``obstacles`` in every
+            episode), or the :data:`~usv_formation_env.world.WorldSampler` of a procedural
+            scenario, ``f(config, rng) -> World``, which draws each episode's world from
+            the reset seed; every env built from this config calls it at each reset.
+            :func:`~usv_formation_env.scenarios.make_config` sets it for the procedural
+            scenarios, and :func:`dataclasses.replace` and :func:`config_from_dict` keep it.
         reward: weights of the team reward (RL environments and evaluation).
         env: settings of the RL environment adapters.
     """
@@ -508,6 +517,7 @@ class FleetConfig:
     n_vessels: int = 8
     current: Vec2 = (-10.0, -30.0)
     obstacles: tuple[Obstacle, ...] = ()
+    world_sampler: Callable[[FleetConfig, np.random.Generator], Any] | None = None
     vessel: VesselConfig = field(default_factory=VesselConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
@@ -529,6 +539,8 @@ class FleetConfig:
             if not isinstance(obs, tuple(OBSTACLE_TYPES.values())):
                 _fail("FleetConfig", f"obstacles[{k}]", obs, f"must be one of {[t.__name__ for t in OBSTACLE_TYPES.values()]}")
         object.__setattr__(self, "obstacles", obstacles)
+        if self.world_sampler is not None and not callable(self.world_sampler):
+            _fail("FleetConfig", "world_sampler", self.world_sampler, "must be None or callable as f(config, rng) -> World")
         expected = {
             "vessel": VesselConfig,
             "controller": ControllerConfig,
@@ -569,6 +581,41 @@ def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
         raise ConfigError(f"{where}: {exc}") from None
 
 
+_WORLD_SAMPLER_TYPES: dict[str, type] = {}
+
+
+def world_sampler_type(cls: type) -> type:
+    """Class decorator: world samplers of this frozen dataclass type survive :func:`config_to_dict`.
+
+    :func:`config_to_dict` writes such a sampler as ``{"type": class name, **fields}``
+    and :func:`config_from_dict` rebuilds it from that record.
+    """
+    if not dataclasses.is_dataclass(cls) or not callable(cls):
+        raise TypeError(f"world_sampler_type needs a dataclass, got {cls!r}")
+    if _WORLD_SAMPLER_TYPES.get(cls.__name__, cls) is not cls:
+        raise ValueError(f"a world sampler type named {cls.__name__!r} is already registered")
+    _WORLD_SAMPLER_TYPES[cls.__name__] = cls
+    return cls
+
+
+def _world_sampler_to_dict(sampler: Any) -> dict[str, Any] | None:
+    if sampler is None:
+        return None
+    fields = dataclasses.asdict(sampler) if dataclasses.is_dataclass(sampler) else {}
+    return {"type": type(sampler).__name__, **fields}
+
+
+def _world_sampler_from_dict(data: Any, where: str) -> Any:
+    if data is None or not isinstance(data, Mapping):
+        return data  # None or a sampler object (FleetConfig validates it)
+    kind = data.get("type")
+    if kind not in _WORLD_SAMPLER_TYPES:
+        raise ConfigError(
+            f"{where}.type={kind!r} is invalid: must be one of {sorted(_WORLD_SAMPLER_TYPES)} (or pass a sampler object or None)"
+        )
+    return _build(_WORLD_SAMPLER_TYPES[kind], {k: v for k, v in data.items() if k != "type"}, where)
+
+
 def obstacle_from_dict(data: Mapping[str, Any], where: str = "obstacle") -> Obstacle:
     """Build an obstacle from ``{"type": "point"|"segment"|"polyline"|"polygon", ...}``.
 
@@ -601,6 +648,9 @@ def config_from_dict(data: Mapping[str, Any], base: FleetConfig | None = None) -
 
     Nested sections (``vessel``, ``controller``, ...) update only the keys they name.
     Unknown keys at any level raise :class:`ConfigError` listing the allowed ones.
+    ``world_sampler`` takes None, a sampler object or the record :func:`config_to_dict`
+    writes of a :func:`world_sampler_type`; keys not given keep ``base``'s value, so a
+    procedural config stays procedural.
     """
     base = base if base is not None else FleetConfig()
     if not isinstance(data, Mapping):
@@ -622,6 +672,8 @@ def config_from_dict(data: Mapping[str, Any], base: FleetConfig | None = None) -
             if isinstance(value, Mapping | str) or not isinstance(value, Sequence):
                 raise ConfigError(f"config.obstacles must be a list of obstacles, got {type(value).__name__}")
             changes[key] = tuple(obstacle_from_dict(o, f"config.obstacles[{k}]") for k, o in enumerate(value))
+        elif key == "world_sampler":
+            changes[key] = _world_sampler_from_dict(value, "config.world_sampler")
         else:
             changes[key] = value
     return dataclasses.replace(base, **changes)
@@ -641,6 +693,7 @@ def json_safe(value: Any) -> Any:
 def config_to_dict(config: FleetConfig) -> dict[str, Any]:
     """Plain-data form of a config (JSON-serialisable); inverse of :func:`config_from_dict`."""
     out = dataclasses.asdict(config)
+    out["world_sampler"] = _world_sampler_to_dict(config.world_sampler)
     obstacles = []
     for obs in config.obstacles:
         kind = next(k for k, t in OBSTACLE_TYPES.items() if isinstance(obs, t))
@@ -652,6 +705,38 @@ def config_to_dict(config: FleetConfig) -> dict[str, Any]:
         obstacles.append(entry)
     out["obstacles"] = obstacles
     return out
+
+
+def apply_overrides(config: FleetConfig, overrides: Sequence[str]) -> FleetConfig:
+    """``config`` with ``KEY=VALUE`` overrides applied in order (the CLI's ``--set``).
+
+    KEY is a field of :class:`FleetConfig` or a dotted path into a section
+    (``n_vessels``, ``guidance.activation``, ``controller.k_p3``); VALUE is JSON, and a
+    value that is not JSON is taken as a string (``guidance.activation=set_based``).
+    The result is ``config_from_dict(nested, base=config)``: unknown keys and bad values
+    raise :class:`ConfigError` naming them, and the fields not named (the world sampler
+    of a procedural scenario too) keep ``config``'s values. No overrides: ``config``
+    itself.
+    """
+    if isinstance(overrides, str):
+        raise ConfigError(f"overrides={overrides!r} must be a sequence of KEY=VALUE strings, not one string")
+    nested: dict[str, Any] = {}
+    for item in overrides:
+        key, sep, raw = str(item).partition("=")
+        if not sep or not key or any(not part for part in key.split(".")):
+            raise ConfigError(f"override {item!r} is invalid: expected KEY=VALUE, e.g. guidance.activation=set_based")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        *sections, name = key.split(".")
+        node = nested
+        for section in sections:
+            node = node.setdefault(section, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"override {item!r} conflicts with an earlier override of {section!r}")
+        node[name] = value
+    return config_from_dict(nested, base=config) if nested else config
 
 
 def _integer(owner: str, name: str, value: Any, low: int) -> None:

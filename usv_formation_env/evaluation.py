@@ -89,7 +89,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .config import ConfigError, json_safe
+from .config import ConfigError, apply_overrides, json_safe
 
 if TYPE_CHECKING:
     from .env.parallel import UsvFormationEnv
@@ -468,6 +468,7 @@ def evaluate(
     seeds: Sequence[int],
     *,
     max_time: float | None = None,
+    overrides: Sequence[str] = (),
     progress: Callable[[int, int], Any] | None = None,
     video_episodes: int = 0,
     video_dir: Path | None = None,
@@ -480,13 +481,14 @@ def evaluate(
         scenarios: scenario names of ``usv_formation_env.SCENARIOS``.
         seeds: episode seeds, the same for every policy and scenario.
         max_time: override of the mission length, s (for quick runs); None keeps the scenario's.
+        overrides: ``KEY=VALUE`` config changes applied to every scenario (the CLI's ``--set``).
         progress: called as ``progress(done, total)`` after every episode.
         video_episodes: write a GIF of the first this many episodes of every policy and
             scenario into ``video_dir`` (rendering slows those episodes down).
         video_every: steps between video frames (10 steps = 1 s of mission per frame).
     """
     from .env.parallel import parallel_env
-    from .scenarios import SCENARIOS
+    from .scenarios import SCENARIOS, make_config
 
     policies, scenarios, seeds = list(policies), list(scenarios), [int(s) for s in seeds]
     if not policies or not scenarios or not seeds:
@@ -502,7 +504,8 @@ def evaluate(
         raise ConfigError("--video-episodes needs a non-negative count and --video-dir")
     if video_every < 1:
         raise ConfigError(f"video_every={video_every} is invalid: must be >= 1")
-    overrides = {} if max_time is None else {"max_time": max_time}
+    mission = {} if max_time is None else {"max_time": max_time}
+    configs = {name: apply_overrides(make_config(name, **mission), overrides) for name in scenarios}
     render_mode = "rgb_array" if video_episodes else None
     result = EvaluationResult(scenarios=scenarios, policies=policies, seeds=seeds)
     total, done = len(policies) * len(scenarios) * len(seeds), 0
@@ -511,7 +514,7 @@ def evaluate(
         for spec in policies:
 
             def make_env(action_mode: str, scenario: str = scenario) -> UsvFormationEnv:
-                return parallel_env(scenario=scenario, action_mode=action_mode, render_mode=render_mode, **overrides)
+                return parallel_env(config=configs[scenario], action_mode=action_mode, render_mode=render_mode)
 
             start = time.perf_counter()
             policy = load_policy(spec, make_env)

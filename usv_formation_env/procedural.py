@@ -1,12 +1,14 @@
 """Procedural scenarios: world samplers that draw each episode's obstacles or current from the reset seed.
 
 A sampler is a frozen dataclass holding the bounds of its distributions and called as
-``sampler(config, rng) -> World`` (the hook of
-:func:`~usv_formation_env.scenarios.register_world_sampler`). It draws only from
-``rng``, the generator that the environments derive from the episode seed (see
+``sampler(config, rng) -> World`` (a :data:`~usv_formation_env.world.WorldSampler`: the
+``world_sampler`` of :func:`~usv_formation_env.scenarios.register_scenario` and of
+:class:`~usv_formation_env.config.FleetConfig`). It draws only from ``rng``, the
+generator that the environments derive from the episode seed (see
 :func:`episode_config`), never from a global generator. ``sampler.sample_config(config,
-rng)`` returns the episode's mission as a plain :class:`~usv_formation_env.config.FleetConfig`
-(the world is ``World.from_config`` of it), so every tool that takes a config, such as
+rng)`` returns the episode's mission as a plain, fixed-world
+:class:`~usv_formation_env.config.FleetConfig` (``world_sampler=None``; the world is
+``World.from_config`` of it), so every tool that takes a config, such as
 :func:`~usv_formation_env.rollout.run_mission` and the acceptance checks, runs a sampled
 episode unchanged.
 
@@ -34,14 +36,22 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from .config import ConfigError, FleetConfig, Obstacle, PointObstacle, PolygonObstacle, PolylineObstacle, SegmentObstacle
-from .world import World, episode_world_rng
+from .config import (
+    ConfigError,
+    FleetConfig,
+    Obstacle,
+    PointObstacle,
+    PolygonObstacle,
+    PolylineObstacle,
+    SegmentObstacle,
+    world_sampler_type,
+)
+from .world import World, WorldSampler, episode_world_rng
 
 __all__ = [
     "NarrowChannelSampler",
@@ -53,17 +63,46 @@ __all__ = [
     "obstacle_window",
 ]
 
-WorldSampler = Callable[[FleetConfig, np.random.Generator], World]
-
 
 def episode_config(sampler: Any, config: FleetConfig, seed: int) -> FleetConfig:
     """The mission of episode ``seed`` of a procedural scenario, as the env draws it.
 
-    ``sampler`` is one of this module's samplers (anything with ``sample_config``).
-    ``run_mission(episode_config(sampler, config, s), seed=s)`` is then the episode
-    ``env.reset(seed=s)`` starts (up to the env's float32 action encoding).
+    ``sampler`` is one of this module's samplers (anything with ``sample_config``), as a
+    rule ``config.world_sampler``; None gives ``config`` itself (a fixed world). The
+    result has a fixed world (``world_sampler=None``):
+    ``run_mission(episode_config(config.world_sampler, config, s), seed=s)`` is then the
+    episode ``env.reset(seed=s)`` of an env built from ``config`` starts (up to the env's
+    float32 action encoding).
     """
+    if sampler is None:
+        return config
+    if not callable(getattr(sampler, "sample_config", None)):
+        raise TypeError(
+            f"sampler={sampler!r} has no sample_config(config, rng): only samplers that draw a config "
+            "(those of usv_formation_env.procedural) give an episode's mission as a FleetConfig"
+        )
     return sampler.sample_config(config, episode_world_rng(seed))
+
+
+class _ConfigSampler:
+    """Base of this module's samplers: ``sample_config`` draws the episode's mission, calling gives its world."""
+
+    def sample_config(self, config: FleetConfig, rng: np.random.Generator) -> FleetConfig:
+        raise NotImplementedError
+
+    def __call__(self, config: FleetConfig, rng: np.random.Generator) -> World:
+        return World.from_config(self.sample_config(config, rng))
+
+
+class _ObstacleSampler(_ConfigSampler):
+    """A sampler of obstacles appended to the config's own."""
+
+    def sample_obstacles(self, config: FleetConfig, rng: np.random.Generator) -> tuple[Obstacle, ...]:
+        raise NotImplementedError
+
+    def sample_config(self, config: FleetConfig, rng: np.random.Generator) -> FleetConfig:
+        """The episode's mission: ``config`` with the sampled obstacles appended, in a fixed world."""
+        return dataclasses.replace(config, obstacles=config.obstacles + self.sample_obstacles(config, rng), world_sampler=None)
 
 
 def _range(owner: str, name: str, value: Any, low: float = -math.inf, positive: bool = False) -> tuple[float, float]:
@@ -184,8 +223,9 @@ def obstacle_distance(a: np.ndarray, b: np.ndarray) -> float:
     return float(min(_point_segment_distance(ends_a, b).min(), _point_segment_distance(ends_b, a).min()))
 
 
+@world_sampler_type
 @dataclass(frozen=True, kw_only=True)
-class RandomObstaclesSampler:
+class RandomObstaclesSampler(_ObstacleSampler):
     """A random field of point, segment and convex-polygon obstacles between start and goal.
 
     Distributions (all uniform; lengths in m, angles in rad):
@@ -302,17 +342,11 @@ class RandomObstaclesSampler:
                 out.append(PolygonObstacle(vertices_ne=tuple(tuple(v) for v in ne)))
         return tuple(out)
 
-    def sample_config(self, config: FleetConfig, rng: np.random.Generator) -> FleetConfig:
-        """The episode's mission: ``config`` with the sampled obstacles appended."""
-        return dataclasses.replace(config, obstacles=config.obstacles + self.sample_obstacles(config, rng))
-
-    def __call__(self, config: FleetConfig, rng: np.random.Generator) -> World:
-        return World.from_config(self.sample_config(config, rng))
-
 
 # ----------------------------------------------------------------------------- narrow channel
+@world_sampler_type
 @dataclass(frozen=True, kw_only=True)
-class NarrowChannelSampler:
+class NarrowChannelSampler(_ObstacleSampler):
     """Two long walls forming a channel narrower than the formation, entered through a funnel.
 
     Each wall is a polyline of two segments: a flared entrance, like the walls of
@@ -422,17 +456,11 @@ class NarrowChannelSampler:
         frame = PathFrame.of(config)
         return tuple(PolylineObstacle(vertices_ne=tuple(tuple(v) for v in frame.to_ned(centre + wall))) for wall in walls_sl)
 
-    def sample_config(self, config: FleetConfig, rng: np.random.Generator) -> FleetConfig:
-        """The episode's mission: ``config`` with the two walls appended."""
-        return dataclasses.replace(config, obstacles=config.obstacles + self.sample_obstacles(config, rng))
-
-    def __call__(self, config: FleetConfig, rng: np.random.Generator) -> World:
-        return World.from_config(self.sample_config(config, rng))
-
 
 # ----------------------------------------------------------------------------- random current
+@world_sampler_type
 @dataclass(frozen=True, kw_only=True)
-class RandomCurrentSampler:
+class RandomCurrentSampler(_ConfigSampler):
     """The config's world (``paper2006``: its funnel) under a random constant current.
 
     Distributions (uniform): the direction of w, measured from north, in [-pi, pi); its
@@ -460,8 +488,5 @@ class RandomCurrentSampler:
         return (float(magnitude * np.cos(direction)), float(magnitude * np.sin(direction)))
 
     def sample_config(self, config: FleetConfig, rng: np.random.Generator) -> FleetConfig:
-        """The episode's mission: ``config`` with the sampled current."""
-        return dataclasses.replace(config, current=self.sample_current(rng))
-
-    def __call__(self, config: FleetConfig, rng: np.random.Generator) -> World:
-        return World.from_config(self.sample_config(config, rng))
+        """The episode's mission: ``config`` with the sampled current, in a fixed world."""
+        return dataclasses.replace(config, current=self.sample_current(rng), world_sampler=None)

@@ -20,62 +20,128 @@ distributions are documented in :mod:`usv_formation_env.procedural`):
 ``random_obstacles`` (a random field of points, segments and polygons with a free
 corridor), ``narrow_channel`` (two walls forming a channel narrower than the formation)
 and ``random_current`` (``paper2006`` under a current of random direction and magnitude).
+
+Each registered name is one :class:`Scenario`: the factory of its fixed config and,
+for a procedural scenario, its world sampler. The config that :func:`make_config`
+returns carries that sampler (``FleetConfig.world_sampler``; None for a fixed world),
+overrides included, so every env gets the same worlds for the same seed whether it is
+built from the name or from the config::
+
+    usv.parallel_env(scenario="random_obstacles")
+    usv.parallel_env(config=usv.make_config("random_obstacles"))  # the same worlds
+    usv.parallel_env(config=usv.make_config("random_obstacles", n_vessels=12))  # still procedural
+
+An explicit ``world_sampler=`` argument of an env replaces the config's; a config with
+``world_sampler=None`` (``config={"world_sampler": None}``) keeps its fixed world.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import Any
 
 from .config import ConfigError, FleetConfig, SegmentObstacle, config_from_dict, obstacle_from_dict, paper_controller
 from .procedural import NarrowChannelSampler, RandomCurrentSampler, RandomObstaclesSampler
+from .world import WorldSampler
 
-if TYPE_CHECKING:
-    import numpy as np
+__all__ = [
+    "DEFAULT_SCENARIO",
+    "OVERRIDE_KEYS",
+    "SCENARIOS",
+    "Scenario",
+    "get_scenario",
+    "make_config",
+    "register_scenario",
+    "world_sampler_for",
+]
 
-    from .world import World
+DEFAULT_SCENARIO = "paper2006"
+"""The scenario of every env constructor and CLI command when none is named."""
 
-__all__ = ["OVERRIDE_KEYS", "SCENARIOS", "make_config", "register_scenario", "register_world_sampler", "world_sampler_for"]
-
-_REGISTRY: dict[str, Callable[[], FleetConfig]] = {}
-_WORLD_SAMPLERS: dict[str, Callable[[FleetConfig, np.random.Generator], World]] = {}
-
-
-def register_scenario(name: str) -> Callable[[Callable[[], FleetConfig]], Callable[[], FleetConfig]]:
-    """Decorator registering a zero-argument factory of a :class:`FleetConfig` under ``name``."""
-
-    def wrap(factory: Callable[[], FleetConfig]) -> Callable[[], FleetConfig]:
-        if name in _REGISTRY:
-            raise ValueError(f"scenario {name!r} is already registered")
-        _REGISTRY[name] = factory
-        return factory
-
-    return wrap
+ConfigFactory = Callable[[], FleetConfig]
 
 
-def register_world_sampler(
-    name: str,
-) -> Callable[[Callable[[FleetConfig, np.random.Generator], World]], Callable[[FleetConfig, np.random.Generator], World]]:
-    """Decorator registering the world sampler of the scenario ``name`` (a procedural scenario).
+@dataclass(frozen=True, kw_only=True)
+class Scenario:
+    """A registered scenario: its fixed config and, if procedural, the sampler of its worlds.
 
-    A sampler ``f(config, rng) -> World`` draws one episode's world (batch of one) from
-    the generator that the environments derive from the reset seed; environments built
-    by scenario name use it at every reset.
+    Attributes:
+        name: the name in :data:`SCENARIOS`.
+        factory: zero-argument function returning the fixed part of the mission (fleet,
+            path, gains, the obstacles every episode meets).
+        world_sampler: draws each episode's world from the reset seed,
+            ``f(config, rng) -> World``; None: a fixed-world scenario.
     """
 
-    def wrap(sampler: Callable[[FleetConfig, np.random.Generator], World]) -> Callable[[FleetConfig, np.random.Generator], World]:
-        if name in _WORLD_SAMPLERS:
-            raise ValueError(f"a world sampler for scenario {name!r} is already registered")
-        _WORLD_SAMPLERS[name] = sampler
-        return sampler
+    name: str
+    factory: ConfigFactory
+    world_sampler: WorldSampler | None = None
 
-    return wrap
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"scenario name {self.name!r} must be a non-empty str")
+        if not callable(self.factory):
+            raise TypeError(f"scenario {self.name!r}: factory={self.factory!r} must be a zero-argument function -> FleetConfig")
+        if self.world_sampler is not None and not callable(self.world_sampler):
+            raise TypeError(
+                f"scenario {self.name!r}: world_sampler={self.world_sampler!r} must be callable as f(config, rng) -> World"
+            )
+
+    @property
+    def procedural(self) -> bool:
+        """Whether each episode draws its own world."""
+        return self.world_sampler is not None
+
+    def config(self) -> FleetConfig:
+        """A fresh config of the scenario, carrying its world sampler (``config.world_sampler``)."""
+        cfg = self.factory()
+        if not isinstance(cfg, FleetConfig):
+            raise TypeError(f"the factory of scenario {self.name!r} returned {type(cfg).__name__}, expected a FleetConfig")
+        return dataclasses.replace(cfg, world_sampler=self.world_sampler)
 
 
-def world_sampler_for(name: str) -> Callable[[FleetConfig, np.random.Generator], World] | None:
-    """The registered world sampler of scenario ``name``, or None for a fixed-world scenario."""
-    return _WORLD_SAMPLERS.get(name)
+_REGISTRY: dict[str, Scenario] = {}
+
+
+def register_scenario(name: str, factory: ConfigFactory | None = None, *, world_sampler: WorldSampler | None = None) -> Any:
+    """Register the scenario ``name``: a zero-argument factory of its :class:`FleetConfig`.
+
+    As a decorator, ``@register_scenario(name)`` or
+    ``@register_scenario(name, world_sampler=sampler)``, it returns the factory
+    unchanged; called with the factory, ``register_scenario(name, factory,
+    world_sampler=sampler)``, it returns the :class:`Scenario`. ``world_sampler`` makes
+    the scenario procedural: every config :func:`make_config` builds from it carries the
+    sampler, whatever the factory's config holds in ``world_sampler``.
+    """
+
+    def wrap(fn: ConfigFactory) -> ConfigFactory:
+        _add(Scenario(name=name, factory=fn, world_sampler=world_sampler))
+        return fn
+
+    if factory is None:
+        return wrap
+    return _add(Scenario(name=name, factory=factory, world_sampler=world_sampler))
+
+
+def _add(scenario: Scenario) -> Scenario:
+    if scenario.name in _REGISTRY:
+        raise ValueError(f"scenario {scenario.name!r} is already registered")
+    _REGISTRY[scenario.name] = scenario
+    return scenario
+
+
+def get_scenario(name: str) -> Scenario:
+    """The registered :class:`Scenario` called ``name``."""
+    if not isinstance(name, str) or name not in _REGISTRY:
+        raise ConfigError(f"unknown scenario {name!r}; registered scenarios: {sorted(_REGISTRY)}")
+    return _REGISTRY[name]
+
+
+def world_sampler_for(name: str) -> WorldSampler | None:
+    """The world sampler of scenario ``name``, or None for a fixed-world scenario."""
+    return get_scenario(name).world_sampler
 
 
 class _ScenarioNames(Sequence[str]):
@@ -113,27 +179,22 @@ def _paper2006_literal() -> FleetConfig:
     return dataclasses.replace(_paper2006(), controller=paper_controller())
 
 
-@register_scenario("random_obstacles")
+@register_scenario("random_obstacles", world_sampler=RandomObstaclesSampler())
 def _random_obstacles() -> FleetConfig:
     """The paper's fleet, path and current; obstacles drawn per episode by RandomObstaclesSampler."""
     return FleetConfig()
 
 
-@register_scenario("narrow_channel")
+@register_scenario("narrow_channel", world_sampler=NarrowChannelSampler())
 def _narrow_channel() -> FleetConfig:
     """The paper's fleet, path and current; a channel drawn per episode by NarrowChannelSampler."""
     return FleetConfig()
 
 
-@register_scenario("random_current")
+@register_scenario("random_current", world_sampler=RandomCurrentSampler())
 def _random_current() -> FleetConfig:
     """``paper2006``; the current drawn per episode by RandomCurrentSampler."""
     return _paper2006()
-
-
-register_world_sampler("random_obstacles")(RandomObstaclesSampler())
-register_world_sampler("narrow_channel")(NarrowChannelSampler())
-register_world_sampler("random_current")(RandomCurrentSampler())
 
 
 OVERRIDE_KEYS = ("n_vessels", "current", "formation", "path", "obstacles", "max_time", "safe_distance", "config")
@@ -148,8 +209,12 @@ def _as_section(value: Any, name: str, aliases: Mapping[str, str]) -> dict[str, 
     return {aliases[k]: v for k, v in value.items()}
 
 
-def make_config(scenario: str = "paper2006", **overrides: Any) -> FleetConfig:
+def make_config(scenario: str = DEFAULT_SCENARIO, **overrides: Any) -> FleetConfig:
     """The named scenario's config with keyword overrides (NED, metres, newtons, seconds).
+
+    The config carries the scenario's world sampler (``config.world_sampler``, None for
+    a fixed-world scenario), and overrides keep it: an env built from the config draws
+    the same worlds as one built from the name.
 
     Overrides:
         n_vessels: int.
@@ -164,12 +229,11 @@ def make_config(scenario: str = "paper2006", **overrides: Any) -> FleetConfig:
         config: a nested mapping applied last by
             :func:`~usv_formation_env.config.config_from_dict` (any field of any section).
     """
-    if scenario not in _REGISTRY:
-        raise ConfigError(f"unknown scenario {scenario!r}; registered scenarios: {sorted(_REGISTRY)}")
+    entry = get_scenario(scenario)
     unknown = sorted(set(overrides) - set(OVERRIDE_KEYS))
     if unknown:
         raise ConfigError(f"unknown override(s) {unknown}; allowed overrides: {list(OVERRIDE_KEYS)}")
-    cfg = _REGISTRY[scenario]()
+    cfg = entry.config()
     data: dict[str, Any] = {}
     if "n_vessels" in overrides:
         data["n_vessels"] = overrides["n_vessels"]
@@ -192,7 +256,3 @@ def make_config(scenario: str = "paper2006", **overrides: Any) -> FleetConfig:
     if "config" in overrides:
         cfg = config_from_dict(overrides["config"], base=cfg)
     return cfg
-
-
-def scenario_names() -> list[str]:
-    return sorted(_REGISTRY)

@@ -2,12 +2,13 @@
 
 A :class:`World` holds, for each of B episodes, everything that a scenario may vary
 between episodes. :meth:`World.from_config` repeats one config B times; procedural
-scenarios build one world per episode and :meth:`World.stack` them.
+scenarios build one world per episode with a :data:`WorldSampler` and
+:meth:`World.stack` them.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,7 +17,7 @@ from .config import FleetConfig
 from .guidance.tasks import formation_template
 from .obstacles import ObstacleField, obstacle_field, stack_fields
 
-__all__ = ["World", "episode_world_rng"]
+__all__ = ["World", "WorldSampler", "episode_world_rng"]
 
 
 def episode_world_rng(seed: int | None) -> np.random.Generator:
@@ -117,3 +118,13 @@ class World:
             template=both.template[take],
             rotate_formation=both.rotate_formation,
         )
+
+
+WorldSampler = Callable[[FleetConfig, np.random.Generator], World]
+"""``f(config, rng) -> World``: draws one episode's world (batch of one) from ``rng``.
+
+``rng`` is :func:`episode_world_rng` of the episode seed; a sampler draws from it only.
+A config carries its sampler in :attr:`FleetConfig.world_sampler
+<usv_formation_env.config.FleetConfig>`, and every env built from that config calls it
+at each reset (:mod:`usv_formation_env.procedural` holds the registered ones).
+"""

@@ -12,7 +12,9 @@ single-agent libraries:
 - reward: the team reward; terminated / truncated: those of the fleet; info: the
   ``reward_terms``, ``cost`` and ``metrics`` of the parallel env.
 
-Arguments are those of :func:`usv_formation_env.env.parallel_env`::
+Arguments and defaults are those of :func:`usv_formation_env.env.parallel_env` (scenario
+``paper2006``; ``config=make_config(name)`` of a procedural scenario draws the worlds
+``scenario=name`` draws)::
 
     import gymnasium, usv_formation_env.env
     env = gymnasium.make("usv_formation_env/Centralized-v0", scenario="paper2006", action_mode="residual")

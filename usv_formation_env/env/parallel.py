@@ -9,20 +9,30 @@ Creating
 --------
 ``parallel_env(scenario=None, action_mode=None, render_mode=None, config=None, world_sampler=None, **overrides)``
 
-- ``scenario``: a name of ``usv_formation_env.SCENARIOS`` (default ``"paper2006"``).
+The same arguments and defaults as ``usv_formation_env.batched_env``,
+``usv_formation_env.make_vec_env`` and the Gymnasium ids ``usv_formation_env/Centralized-v0``:
+
+- ``scenario``: a name of ``usv_formation_env.SCENARIOS``: ``paper2006`` (the paper's case
+  study), ``paper2006_literal`` (its literal gains), and the procedural
+  ``random_obstacles``, ``narrow_channel`` and ``random_current``, which draw a new world
+  at every reset from the reset seed (:mod:`usv_formation_env.scenarios`). None (the
+  default) is ``"paper2006"``; leave it None when passing a ready config.
 - ``overrides``: the keyword overrides of :func:`usv_formation_env.make_config`
   (``n_vessels``, ``current``, ``formation``, ``path``, ``obstacles``, ``max_time``,
   ``safe_distance``, and ``config`` for any nested field, e.g.
   ``config={"env": {"k_nearest_vessels": 5}, "reward": {"collision": 50.0}}``).
 - ``config``: a ready :class:`~usv_formation_env.config.FleetConfig` instead of a
   scenario and overrides (passing both is an error), or a nested mapping, which is
-  the same as the ``config`` override.
+  the same as the ``config`` override. ``make_config(name, ...)`` gives the scenario
+  with its world sampler, so ``parallel_env(config=make_config("random_obstacles"))``
+  draws the worlds ``parallel_env(scenario="random_obstacles")`` draws.
 - ``action_mode``: ``"velocity"``, ``"residual"`` or ``"thrust"``; ``None`` keeps
   ``config.env.action_mode`` (default ``"velocity"``).
 - ``render_mode``: ``None``, ``"rgb_array"`` or ``"human"``.
 - ``world_sampler``: ``f(config, rng) -> World`` drawing the world of each episode
-  (current, obstacles, path, formation) from the reset seed; default: the scenario's
-  registered sampler, or the config's fixed world.
+  (current, obstacles, path, formation) from the reset seed; it replaces the config's.
+  Default: ``config.world_sampler``, the scenario's sampler for a procedural scenario,
+  None (the config's fixed world) otherwise.
 
 Agents are ``usv_0 ... usv_{n-1}``. They act together: every step needs an action for
 every live agent, all share one team reward, and all finish at the same step.
@@ -157,19 +167,28 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from ..batched import METRICS, BatchedFleetEnv, WorldSampler, env_config_and_sampler, resolve_config
+from ..batched import (
+    ACTION_SIZE,
+    INT_METRICS,
+    METRICS,
+    BatchedFleetEnv,
+    check_action_array,
+    check_seed,
+    env_config,
+    resolve_config,
+)
 from ..config import FleetConfig
 from ..guidance.nsb import GuidanceOutput
 from ..observation import Layout
 from ..reward import REWARD_TERMS
 from ..simulation import FleetSimulation, FleetState, StepRecord
+from ..world import WorldSampler
 
 __all__ = ["ENV_NAME", "RENDER_MODES", "UsvFormationEnv", "WorldSampler", "parallel_env", "resolve_config"]
 
 ENV_NAME = "usv_formation_v0"
 RENDER_MODES = ("human", "rgb_array")
 RESET_OPTIONS = ("eta",)
-_INT_METRICS = frozenset({"clearance_violations", "contacts", "collisions"})
 
 
 def parallel_env(
@@ -181,16 +200,8 @@ def parallel_env(
     **overrides: Any,
 ) -> UsvFormationEnv:
     """The PettingZoo parallel env ``usv_formation_v0`` (arguments: see the module docstring)."""
-    cfg, sampler = env_config_and_sampler(scenario, action_mode, config, world_sampler, overrides)
-    return UsvFormationEnv(cfg, render_mode=render_mode, world_sampler=sampler)
-
-
-def _as_seed(seed: Any) -> int | None:
-    if seed is None:
-        return None
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ValueError(f"seed={seed!r} is invalid: must be None or a non-negative integer")
-    return int(seed)
+    cfg = env_config(scenario, action_mode, config, overrides)
+    return UsvFormationEnv(cfg, render_mode=render_mode, world_sampler=world_sampler)
 
 
 def _episode_info(infos: Mapping[str, Any]) -> dict[str, Any]:
@@ -198,7 +209,7 @@ def _episode_info(infos: Mapping[str, Any]) -> dict[str, Any]:
     metrics = {}
     for name in METRICS:
         value = infos["metrics"][name][0]
-        metrics[name] = bool(value) if name == "success" else int(value) if name in _INT_METRICS else float(value)
+        metrics[name] = bool(value) if name == "success" else int(value) if name in INT_METRICS else float(value)
     terms = {name: float(infos["reward_terms"][name][0]) for name in REWARD_TERMS}
     return {"reward_terms": terms, "cost": float(infos["cost"][0]), "metrics": metrics}
 
@@ -213,8 +224,9 @@ class UsvFormationEnv(ParallelEnv):
     Args:
         config: the mission (``config.env`` holds the env settings).
         render_mode: None, "rgb_array" or "human".
-        world_sampler: draws each episode's world, ``f(config, rng) -> World``; None:
-            the config's fixed world.
+        world_sampler: draws each episode's world, ``f(config, rng) -> World``; it
+            replaces ``config.world_sampler``. None: ``config.world_sampler``, or the
+            config's fixed world if that is None.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -230,7 +242,7 @@ class UsvFormationEnv(ParallelEnv):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode={render_mode!r} is invalid: must be None or one of {list(RENDER_MODES)}")
         self.batch = BatchedFleetEnv(config, num_envs=1, world_sampler=world_sampler, autoreset=False)
-        self.config = config
+        self.config = config = self.batch.config
         self.render_mode = render_mode
         self.metadata = {**type(self).metadata, "render_fps": config.env.render_fps}
         self.action_mode = config.env.action_mode
@@ -243,11 +255,11 @@ class UsvFormationEnv(ParallelEnv):
         low, high = self.observation_layout.low.astype(np.float32), self.observation_layout.high.astype(np.float32)
         # One space object per agent: seeding one agent's space must not reseed another's.
         self._observation_spaces = {a: spaces.Box(low, high, dtype=np.float32) for a in self.possible_agents}
-        self._action_spaces = {a: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32) for a in self.possible_agents}
+        self._action_spaces = {a: spaces.Box(-1.0, 1.0, shape=(ACTION_SIZE,), dtype=np.float32) for a in self.possible_agents}
         self.state_space = spaces.Box(
             self.state_layout.low.astype(np.float32), self.state_layout.high.astype(np.float32), dtype=np.float32
         )
-        self._action_shape = (2,)
+        self._action_shape = (ACTION_SIZE,)
         self._barycenter_trail: list[np.ndarray] = []
         self._renderer: Any = None
         self._window: Any = None
@@ -299,7 +311,7 @@ class UsvFormationEnv(ParallelEnv):
 
     # ------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
-        seed = _as_seed(seed)
+        seed = check_seed(seed)
         eta = self._reset_options(options)
         obs = self.batch.reset(seed=seed, eta=None if eta is None else eta[None])
         self._reset_done = True
@@ -363,32 +375,14 @@ class UsvFormationEnv(ParallelEnv):
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"missing actions for agent(s) {missing}: every live agent acts at every step ({self.agents})")
-        out = np.empty((1, self.config.n_vessels, 2), dtype=np.float32)
+        out = np.empty((1, self.config.n_vessels, ACTION_SIZE), dtype=np.float32)
         for agent in self.agents:
-            out[0, self._agent_index[agent]] = self._validate_action(agent, actions[agent])
+            subject = f"action of {agent}"
+            shape_text = f"{self._action_shape}, an array [a0, a1]"
+            out[0, self._agent_index[agent]] = check_action_array(
+                actions[agent], self._action_shape, subject, subject, shape_text
+            )
         return out
-
-    def _validate_action(self, agent: str, action: Any) -> np.ndarray:
-        space = self._action_spaces[agent]
-        try:
-            raw = np.asarray(action)
-        except (TypeError, ValueError):  # e.g. a ragged list: a bad action, reported below
-            raw = np.asarray(None, dtype=object)
-        if raw.dtype.kind not in "fiu":
-            raise ValueError(
-                f"action of {agent} has dtype {raw.dtype} ({action!r}): expected real numbers, a float32 array of shape (2,) in {space}"
-            )
-        if raw.shape != space.shape:
-            raise ValueError(f"action of {agent} has shape {raw.shape}: expected {space.shape}, an array [a0, a1] in {space}")
-        value = raw.astype(np.float32)
-        if not np.all(np.isfinite(value)):
-            raise ValueError(f"action of {agent} = {raw!r} is not finite (NaN or inf): expected values in [-1, 1]")
-        if np.any(value < space.low) or np.any(value > space.high):
-            raise ValueError(
-                f"action of {agent} = {raw!r} lies outside the action space {space}: out-of-range actions are "
-                "rejected, not clipped; squash the policy output into [-1, 1] (tanh or np.clip)"
-            )
-        return value
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         action = self._validate_actions(actions)

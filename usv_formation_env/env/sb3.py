@@ -29,15 +29,16 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from ..batched import METRICS, BatchedFleetEnv, WorldSampler, batched_env
+from ..batched import METRICS, BatchedFleetEnv, batched_env
 from ..config import FleetConfig
 from ..reward import REWARD_TERMS
+from ..world import WorldSampler
 
 __all__ = ["VesselSlotVecEnv", "make_vec_env"]
 
 
 def make_vec_env(
-    scenario: str | None = "paper2006",
+    scenario: str | None = None,
     num_envs: int = 1,
     action_mode: str | None = None,
     seed: int | None = None,
@@ -48,7 +49,8 @@ def make_vec_env(
 ) -> VesselSlotVecEnv:
     """SB3 ``VecEnv`` of ``num_envs`` episodes, ``num_envs * n_vessels`` slots (see the module docstring).
 
-    Arguments as :func:`usv_formation_env.batched_env`; ``seed`` seeds the first reset.
+    Arguments and defaults as :func:`usv_formation_env.batched_env` (scenario None:
+    ``paper2006``; a config carries its world sampler); ``seed`` seeds the first reset.
     """
     batch = batched_env(
         scenario=scenario,

@@ -20,7 +20,9 @@ episodes as one :class:`~usv_formation_env.batched.BatchedFleetEnv`:
   ``options={"eta": poses}`` (B, n, 3) sets the initial poses.
 
 Keyword arguments are those of :func:`usv_formation_env.env.parallel_env` (scenario,
-overrides, ``config``, ``action_mode``, ``world_sampler``); rendering is not supported.
+overrides, ``config``, ``action_mode``, ``world_sampler``), with its defaults (scenario
+``paper2006``; a ``make_config`` config of a procedural scenario draws the worlds the
+scenario name draws); rendering is not supported.
 """
 
 from __future__ import annotations
@@ -33,12 +35,10 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..batched import METRICS, batched_env
+from ..batched import INT_METRICS, METRICS, batched_env
 from ..reward import REWARD_TERMS
 
 __all__ = ["CentralizedVectorEnv"]
-
-_INT_METRICS = frozenset({"clearance_violations", "contacts", "collisions"})
 
 
 def _masked(values: Mapping[str, np.ndarray], names: tuple[str, ...], mask: np.ndarray, cast: Any = None) -> dict:
@@ -52,7 +52,7 @@ def _masked(values: Mapping[str, np.ndarray], names: tuple[str, ...], mask: np.n
 
 
 def _metric_dtype(name: str) -> Any:
-    return np.bool_ if name == "success" else np.int64 if name in _INT_METRICS else np.float64
+    return np.bool_ if name == "success" else np.int64 if name in INT_METRICS else np.float64
 
 
 def _vector_info(info: Mapping[str, Any], mask: np.ndarray) -> dict[str, Any]:
