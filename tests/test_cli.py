@@ -139,3 +139,48 @@ def test_check_with_overrides_records_them(tmp_path):
     assert payload["overrides"] == ["guidance.activation=set_based"] and payload["passed"] is True
     bad = run_cli("check", "--seeds", "1", "--set", "guidance.activation=nonsense")
     assert bad.returncode == 2 and "activation" in bad.stderr
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ("reproduce", "--out", "unused", "--max-time", "1"),
+        ("check", "--seeds", "1"),
+        ("evaluate", "--policy", "nsb", "--episodes", "1", "--max-time", "1"),
+        ("benchmark", "--quick", "--no-competitors"),
+    ],
+)
+def test_every_mission_command_rejects_a_bad_set_naming_the_key(command, tmp_path):
+    result = run_cli(*command, "--set", "guidance.bogus=1")
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert "bogus" in result.stderr and "config.guidance" in result.stderr
+    assert not (REPO / "unused").exists()
+
+
+def test_evaluate_with_overrides_records_them_and_runs_the_changed_mission(tmp_path):
+    out = tmp_path / "eval.json"
+    args = ("--policy", "nsb", "--episodes", "1", "--max-time", "1", "--json", str(out))
+    result = run_cli("evaluate", *args, "--set", "n_vessels=4", "--set", "guidance.activation=set_based", timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+    payload = json.loads(out.read_text())
+    assert payload["overrides"] == ["n_vessels=4", "guidance.activation=set_based"]
+    assert payload["scenario"] == "paper2006" and payload["seeds"] == [0]
+
+
+def test_reproduce_with_overrides_records_them(tmp_path):
+    pytest.importorskip("matplotlib")
+    result = run_cli("reproduce", "--out", str(tmp_path), "--max-time", "1", "--no-animation", "--set", "n_vessels=4")
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["overrides"] == ["n_vessels=4"] and metrics["config"]["n_vessels"] == 4
+    assert metrics["config"]["world_sampler"] is None
+
+
+def test_benchmark_with_overrides_records_them(tmp_path):
+    out = tmp_path / "bench.json"
+    args = ("benchmark", "--quick", "--no-competitors", "--seconds", "0.01", "--json", str(out))
+    result = run_cli(*args, "--set", "env.k_nearest_vessels=2", timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    report = json.loads(out.read_text())
+    assert report["plan"]["overrides"] == ["env.k_nearest_vessels=2"]
+    assert report["command"].endswith("--set env.k_nearest_vessels=2")
