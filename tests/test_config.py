@@ -17,6 +17,7 @@ from usv_formation_env.config import (
     SegmentObstacle,
     SimulationConfig,
     VesselConfig,
+    apply_overrides,
     config_from_dict,
     config_to_dict,
     obstacle_from_dict,
@@ -203,3 +204,38 @@ def test_good_obstacle_dicts_build_the_right_types() -> None:
     poly = obstacle_from_dict({"type": "polygon", "vertices": [[0, 0], [1, 0], [0, 1]]})
     assert isinstance(poly, PolygonObstacle)
     assert obstacle_from_dict(seg) is seg
+
+
+def test_apply_overrides_sets_dotted_fields_and_names_bad_keys() -> None:
+    base = make_config("paper2006")
+    config = apply_overrides(base, ["n_vessels=5", "guidance.activation=set_based", "current=[1, 2]", "env.action_mode=thrust"])
+    assert (config.n_vessels, config.guidance.activation, config.current) == (5, "set_based", (1.0, 2.0))
+    assert config.env.action_mode == "thrust" and config.guidance.safe_distance == base.guidance.safe_distance
+    assert apply_overrides(base, ()) is base
+    for bad, pattern in [
+        ("guidance.bogus=1", r"unknown key\(s\) \['bogus'\] in config.guidance"),
+        ("bogus=1", r"unknown key\(s\) \['bogus'\] in config"),
+        ("=1", "KEY=VALUE"),
+        ("guidance..activation=x", "KEY=VALUE"),
+        ("n_vessels=1", "n_vessels=1 is invalid"),
+    ]:
+        with pytest.raises(ConfigError, match=pattern):
+            apply_overrides(base, [bad])
+    with pytest.raises(ConfigError, match="conflicts"):
+        apply_overrides(base, ["guidance=1", "guidance.activation=set_based"])
+    with pytest.raises(ConfigError, match="sequence of KEY=VALUE strings"):
+        apply_overrides(base, "n_vessels=5")
+
+
+def test_the_cli_uses_the_library_apply_overrides() -> None:
+    from usv_formation_env import cli
+
+    assert cli.apply_overrides is apply_overrides
+
+
+def test_world_sampler_round_trips_through_plain_data() -> None:
+    for name in SCENARIOS:
+        config = make_config(name, n_vessels=5)
+        data = config_to_dict(config)
+        assert (data["world_sampler"] is None) == (config.world_sampler is None)
+        assert config_from_dict(data) == config
