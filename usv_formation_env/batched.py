@@ -28,6 +28,8 @@ takes the arguments of ``usv_formation_env.parallel_env``, with the same default
   procedural scenario, so a scenario name and its ``make_config`` config draw the same
   worlds for the same seeds;
 
+and its own:
+
 - ``num_envs``: B, the number of episodes stepped together;
 - ``exclude_seeds``: episode seeds never to run (e.g. held-out evaluation seeds); a
   seed in it is replaced by the next draw of its slot's generator;
