@@ -96,6 +96,7 @@ class BenchmarkPlan:
     seconds_per_repeat: float = 1.0  # the step count of a measurement is calibrated to this (at least 3 steps)
     competitors: bool = True
     baseline_tree: str | None = None  # root of another checkout: this project's measurements run against it too
+    overrides: tuple[str, ...] = ()  # KEY=VALUE config changes of every env measured here (the CLI's --set)
 
     @classmethod
     def quick(cls) -> BenchmarkPlan:
@@ -149,18 +150,35 @@ class Workload:
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)  # more fields of the result
 
 
-def _pettingzoo_workload(policy: str = "random", n_vessels: int = N_AGENTS) -> Workload:
+def _config(overrides: Sequence[str], **mission: Any) -> Any:
+    """The benchmark scenario with the keyword overrides ``mission``, then the ``KEY=VALUE`` ``overrides``.
+
+    Without ``KEY=VALUE`` overrides only ``make_config`` is called, which every checkout
+    has, so that a baseline tree without ``apply_overrides`` can be measured too.
+    """
+    import usv_formation_env as usv
+
+    config = usv.make_config(SCENARIO, **mission)
+    if not overrides:
+        return config
+    from usv_formation_env.config import apply_overrides
+
+    return apply_overrides(config, overrides)
+
+
+def _pettingzoo_workload(policy: str = "random", n_vessels: int = N_AGENTS, overrides: Sequence[str] = ()) -> Workload:
     """The PettingZoo env, one episode at a time, random or NSB actions."""
     import usv_formation_env as usv
     from baselines import NSBPolicy
 
-    overrides: dict[str, Any] = {}
+    set_overrides = overrides
+    mission: dict[str, Any] = {}
     if n_vessels != N_AGENTS:
         base = usv.make_config(SCENARIO)
         size = max(base.formation.size, 1.2 * n_vessels * base.guidance.safe_distance / (2 * math.pi))
         spread = max(base.initial.spread, base.initial.spread * math.sqrt(n_vessels / N_AGENTS))
-        overrides = {"n_vessels": n_vessels, "formation": {"size": size}, "config": {"initial": {"spread": spread}}}
-    env = usv.parallel_env(SCENARIO, action_mode="velocity", **overrides)
+        mission = {"n_vessels": n_vessels, "formation": {"size": size}, "config": {"initial": {"spread": spread}}}
+    env = usv.parallel_env(config=_config(overrides=set_overrides, **mission), action_mode="velocity")
     rng = np.random.default_rng(0)
     agents = env.possible_agents
     nsb = NSBPolicy(env) if policy == "nsb" else None
@@ -180,11 +198,11 @@ def _pettingzoo_workload(policy: str = "random", n_vessels: int = N_AGENTS) -> W
     return Workload(step=step, warmup=20, name=name, batch=1, agents=n_vessels)
 
 
-def _batched_workload(batch: int, policy: str = "random") -> Workload:
+def _batched_workload(batch: int, policy: str = "random", overrides: Sequence[str] = ()) -> Workload:
     """The batched env with B episodes (automatic reset), random or NSB actions."""
     import usv_formation_env as usv
 
-    env = usv.batched_env(scenario=SCENARIO, num_envs=batch, action_mode="velocity")
+    env = usv.batched_env(config=_config(overrides), num_envs=batch, action_mode="velocity")
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     shape = (batch, env.n_vessels, 2)
@@ -240,6 +258,8 @@ def _vmas_workload(batch: int, threads: int | None) -> Workload:
     return Workload(step=step, warmup=2, name="vmas_navigation", batch=batch, agents=N_AGENTS, extra=extra)
 
 
+OUR_KINDS = ("pettingzoo", "batched")
+"""The workloads of this project: they take the plan's ``KEY=VALUE`` overrides."""
 WORKLOADS: dict[str, Callable[..., Workload]] = {
     "pettingzoo": _pettingzoo_workload,
     "batched": _batched_workload,
@@ -284,7 +304,10 @@ def _worker_main(argv: Sequence[str]) -> int:
     """Take one sample of the measurement in ``argv[0]`` (JSON) and print the reply as the last line of stdout."""
     request = json.loads(argv[0])
     plan = plan_from_json(request["plan"])
-    workload = WORKLOADS[request["kind"]](**request["args"])
+    args = dict(request["args"])
+    if request["kind"] in OUR_KINDS and plan.overrides:
+        args["overrides"] = plan.overrides
+    workload = WORKLOADS[request["kind"]](**args)
     steps, seconds = take_sample(workload, plan, request["steps"])
     package = sys.modules.get("usv_formation_env")
     reply = {
