@@ -216,3 +216,15 @@ def test_config_rejects_a_world_sampler_that_is_not_callable_or_not_registered()
         config_from_dict({"world_sampler": {"type": "Sampler"}})
     with pytest.raises(ConfigError, match=r"unknown key\(s\) \['bogus'\]"):
         config_from_dict({"world_sampler": {"type": "RandomCurrentSampler", "bogus": 1}})
+
+
+def test_run_mission_meets_the_worlds_of_the_env():
+    """A procedural config through run_mission draws each seed's world as the environments do."""
+    from usv_formation_env.rollout import run_mission
+
+    config = usv.make_config("random_obstacles", max_time=0.2)
+    record = run_mission(config, seed=[5])
+    env = usv.batched_env(config=config, num_envs=1)
+    env.reset(seed=5)
+    np.testing.assert_array_equal(record.obstacles, env.simulation.world.obstacles.segments[0])
+    assert record.obstacles.shape[0] > 0

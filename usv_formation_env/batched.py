@@ -90,7 +90,7 @@ from .obstacles import closest_obstacle_points
 from .reward import REWARD_TERMS, RewardOutput, score_step
 from .scenarios import DEFAULT_SCENARIO, make_config
 from .simulation import FleetSimulation, FleetState, StepRecord
-from .world import World, WorldSampler, episode_world_rng
+from .world import World, WorldSampler, episode_world_rng, sample_worlds
 
 __all__ = [
     "INT_METRICS",
@@ -377,13 +377,7 @@ class BatchedFleetEnv:
         return [check_seed(s, f"seed[{b}]") for b, s in enumerate(seeds)]
 
     def _sample_worlds(self, seeds: Sequence[int]) -> list[World]:
-        worlds = []
-        for seed in seeds:
-            world = self._world_sampler(self.config, episode_world_rng(seed))
-            if not isinstance(world, World) or world.batch_size != 1:
-                raise TypeError(f"world_sampler must return a World of batch size 1, got {world!r}")
-            worlds.append(world)
-        return worlds
+        return sample_worlds(self._world_sampler, self.config, seeds)
 
     # ------------------------------------------------------------ reset
     def _check_eta(self, eta: Any) -> np.ndarray | None:

@@ -150,20 +150,23 @@ class Workload:
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)  # more fields of the result
 
 
-def _config(overrides: Sequence[str], **mission: Any) -> Any:
-    """The benchmark scenario with the keyword overrides ``mission``, then the ``KEY=VALUE`` ``overrides``.
+def _env_arguments(overrides: Sequence[str], **mission: Any) -> dict[str, Any]:
+    """How to build the benchmark env: its scenario name, or a config with the overrides.
 
-    Without ``KEY=VALUE`` overrides only ``make_config`` is called, which every checkout
-    has, so that a baseline tree without ``apply_overrides`` can be measured too.
+    ``mission`` holds keyword overrides of ``make_config`` and ``overrides`` the
+    ``KEY=VALUE`` ones, applied last. Without any, only the scenario name is passed,
+    which every checkout accepts, so that a baseline tree can be measured too.
     """
     import usv_formation_env as usv
 
+    if not overrides and not mission:
+        return {"scenario": SCENARIO}
     config = usv.make_config(SCENARIO, **mission)
-    if not overrides:
-        return config
-    from usv_formation_env.config import apply_overrides
+    if overrides:
+        from usv_formation_env.config import apply_overrides
 
-    return apply_overrides(config, overrides)
+        config = apply_overrides(config, overrides)
+    return {"config": config}
 
 
 def _pettingzoo_workload(policy: str = "random", n_vessels: int = N_AGENTS, overrides: Sequence[str] = ()) -> Workload:
@@ -178,7 +181,7 @@ def _pettingzoo_workload(policy: str = "random", n_vessels: int = N_AGENTS, over
         size = max(base.formation.size, 1.2 * n_vessels * base.guidance.safe_distance / (2 * math.pi))
         spread = max(base.initial.spread, base.initial.spread * math.sqrt(n_vessels / N_AGENTS))
         mission = {"n_vessels": n_vessels, "formation": {"size": size}, "config": {"initial": {"spread": spread}}}
-    env = usv.parallel_env(config=_config(overrides=set_overrides, **mission), action_mode="velocity")
+    env = usv.parallel_env(**_env_arguments(set_overrides, **mission), action_mode="velocity")
     rng = np.random.default_rng(0)
     agents = env.possible_agents
     nsb = NSBPolicy(env) if policy == "nsb" else None
@@ -202,7 +205,7 @@ def _batched_workload(batch: int, policy: str = "random", overrides: Sequence[st
     """The batched env with B episodes (automatic reset), random or NSB actions."""
     import usv_formation_env as usv
 
-    env = usv.batched_env(config=_config(overrides), num_envs=batch, action_mode="velocity")
+    env = usv.batched_env(**_env_arguments(overrides), num_envs=batch, action_mode="velocity")
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     shape = (batch, env.n_vessels, 2)

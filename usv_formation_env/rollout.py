@@ -27,6 +27,7 @@ from .metrics import (
     vessel_clearance,
 )
 from .simulation import FleetSimulation, FleetState, StepRecord, episode_seeds
+from .world import World, sample_worlds
 
 __all__ = ["FINAL_WINDOW_S", "MissionRecord", "MissionRecorder", "run_mission", "summarize"]
 
@@ -156,7 +157,8 @@ def run_mission(
     """Simulate the whole mission under NSB guidance.
 
     Args:
-        config: the mission.
+        config: the mission; with a ``world_sampler`` (a procedural scenario) each
+            episode's world is drawn from its seed, as the environments draw it.
         seed: episode seeds (a sequence) or a first seed (an int, see
             :func:`~usv_formation_env.simulation.episode_seeds`).
         batch_size: number of episodes when ``seed`` is an int (default 1).
@@ -165,7 +167,10 @@ def run_mission(
     if batch_size is None:
         batch_size = 1 if seed is None or isinstance(seed, int | np.integer) else len(seed)  # type: ignore[arg-type]
     seeds = episode_seeds(seed, batch_size)
-    sim = FleetSimulation(config, batch_size=batch_size)
+    if config.world_sampler is None:
+        sim = FleetSimulation(config, batch_size=batch_size)
+    else:  # a procedural scenario: each seed meets the world the environments give it
+        sim = FleetSimulation(config, world=World.stack(sample_worlds(config.world_sampler, config, seeds)))
     state = sim.reset(seeds)
     recorder = MissionRecorder(sim, state, seeds)
     steps = config.simulation.guidance_steps

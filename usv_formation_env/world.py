@@ -17,7 +17,7 @@ from .config import FleetConfig
 from .guidance.tasks import formation_template
 from .obstacles import ObstacleField, obstacle_field, stack_fields
 
-__all__ = ["World", "WorldSampler", "episode_world_rng"]
+__all__ = ["World", "WorldSampler", "episode_world_rng", "sample_worlds"]
 
 
 def episode_world_rng(seed: int | None) -> np.random.Generator:
@@ -128,3 +128,19 @@ A config carries its sampler in :attr:`FleetConfig.world_sampler
 <usv_formation_env.config.FleetConfig>`, and every env built from that config calls it
 at each reset (:mod:`usv_formation_env.procedural` holds the registered ones).
 """
+
+
+def sample_worlds(sampler: WorldSampler, config: FleetConfig, seeds: Sequence[int | None]) -> list[World]:
+    """One world per episode seed, each drawn by ``sampler`` from :func:`episode_world_rng` of its seed.
+
+    Every path that runs a procedural scenario (the environments and
+    :func:`~usv_formation_env.rollout.run_mission`) draws its worlds here, so that the
+    same seed meets the same world everywhere.
+    """
+    worlds = []
+    for seed in seeds:
+        world = sampler(config, episode_world_rng(seed))
+        if not isinstance(world, World) or world.batch_size != 1:
+            raise TypeError(f"world_sampler must return a World of batch size 1, got {world!r}")
+        worlds.append(world)
+    return worlds
