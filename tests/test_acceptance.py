@@ -1,4 +1,14 @@
-"""The case study's acceptance on paper2006 under NSB: a few seeds by default, 20 when slow tests run."""
+"""The case study's acceptance on paper2006 under NSB: a few seeds by default, 20 when slow tests run.
+
+Whole missions run on both backends: the compiled one, and numpy alone (the core install),
+also with numba made unimportable, where ``backend="auto"`` must fall back to numpy.
+"""
+
+import hashlib
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,8 +20,8 @@ from usv_formation_env.config import ControllerConfig, paper_controller
 from usv_formation_env.rollout import run_mission
 
 
-def _assert_all_pass(seeds):
-    record = run_mission(make_config("paper2006"), seed=seeds)
+def _assert_all_pass(seeds, backend_config):
+    record = run_mission(make_config("paper2006", config=backend_config), seed=seeds)
     results = check_mission(record)
     failures = {r["seed"]: [k for k, ok in r["checks"].items() if not ok] for r in results if not r["passed"]}
     assert not failures, f"acceptance failed on seeds {failures}"
@@ -19,16 +29,60 @@ def _assert_all_pass(seeds):
     return results
 
 
-def test_paper2006_acceptance_on_unseen_seeds():
-    results = _assert_all_pass([501, 502, 503])
-    for r in results:
+def test_paper2006_acceptance_on_unseen_seeds(backend_config):
+    # On numpy the three seeds cost ~30 s of CPU (one alone ~20 s: the step's Python overhead dominates).
+    for r in _assert_all_pass([501, 502, 503], backend_config):
         assert r["min_vessel_distance_m"] > 2.0
         assert r["final_barycenter_error_m"] == pytest.approx(0.79, rel=0.25)
 
 
 @pytest.mark.slow
-def test_paper2006_acceptance_twenty_seeds():
-    _assert_all_pass(list(range(20)))
+@pytest.mark.parametrize("backend", ["numba"], indirect=True)
+def test_paper2006_acceptance_twenty_seeds(backend_config):
+    # Compiled only: on numpy the twenty seeds would cost ~80 s of CPU, and the three unseen seeds
+    # above already run that path whole.
+    _assert_all_pass(list(range(20)), backend_config)
+
+
+def _digests(backend):
+    """Digests of a 10 s NSB mission and of a 3 s env episode (constant actions) on ``backend``."""
+    import usv_formation_env as usv
+
+    record = run_mission(make_config("paper2006", max_time=10.0, config={"simulation": {"backend": backend}}), seed=[7])
+    mission = hashlib.sha256(
+        b"".join(np.ascontiguousarray(getattr(record, name)).tobytes() for name in ("eta", "nu", "collisions"))
+    )
+    env = usv.parallel_env(max_time=3.0, config={"simulation": {"backend": backend}})
+    obs, _ = env.reset(seed=7)
+    episode = hashlib.sha256()
+    while env.agents:
+        obs, rewards, *_ = env.step({a: np.full(2, 0.1, np.float32) for a in env.agents})
+        episode.update(b"".join(o.tobytes() for o in obs.values()) + np.array(list(rewards.values())).tobytes())
+    return f"{mission.hexdigest()} {episode.hexdigest()}"
+
+
+def test_without_numba_auto_falls_back_to_numpy():
+    """The core install: with numba unimportable, "auto" runs whole missions and episodes, as the numpy backend does."""
+    child = textwrap.dedent(
+        f"""
+        import sys
+        sys.modules["numba"] = None  # `import numba` now raises ImportError
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from test_acceptance import _digests
+        from usv_formation_env import make_config
+        from usv_formation_env.rollout import run_mission
+        try:
+            run_mission(make_config("paper2006", max_time=0.2, config={{"simulation": {{"backend": "numba"}}}}))
+        except ImportError as error:
+            assert "numba" in str(error), error
+        else:
+            raise AssertionError('backend="numba" without numba must raise ImportError')
+        print(_digests("auto"))
+        """
+    )
+    result = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert result.stdout.strip().splitlines()[-1] == _digests("numpy")
 
 
 def test_paper_literal_gains_cannot_hold_station():

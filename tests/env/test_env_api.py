@@ -18,24 +18,46 @@ MODES = ("velocity", "residual", "thrust")
 pytestmark = pytest.mark.filterwarnings("ignore:ignoring unknown reset option")
 
 
-@pytest.mark.parametrize("mode", MODES)
-@pytest.mark.parametrize("scenario", SCENARIOS)
-def test_parallel_api_whole_episodes(scenario, mode):
+def _numpy_cases():
+    """(scenario, mode) pairs on the numpy backend: every scenario in velocity mode and paper2006 in every mode
+    quickly (~1.5 s of numpy per 100 steps), the other pairs as slow tests."""
+    for scenario in SCENARIOS:
+        for mode in MODES:
+            quick = mode == "velocity" or scenario == "paper2006"
+            yield pytest.param(scenario, mode, "numpy", marks=() if quick else pytest.mark.slow, id=f"{scenario}-{mode}-numpy")
+
+
+ALL_CASES = [
+    *(pytest.param(s, m, "numba", id=f"{s}-{m}-numba") for s in SCENARIOS for m in MODES),
+    *_numpy_cases(),
+]
+
+
+@pytest.mark.parametrize(("scenario", "mode", "backend"), ALL_CASES, indirect=["backend"])
+def test_parallel_api_whole_episodes(scenario, mode, backend_config):
     # Short mission (max_time=5 s, 50 steps) so that both of the test's episodes end by
     # truncation inside it; the real 150 s mission would take ~15 s per call.
-    parallel_api_test(parallel_env(scenario=scenario, action_mode=mode, max_time=5.0), num_cycles=1000)
+    env = parallel_env(scenario=scenario, action_mode=mode, max_time=5.0, config=backend_config)
+    parallel_api_test(env, num_cycles=1000)
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
-def test_parallel_api_real_config(scenario):
-    # The real config, unmodified: the first 40 steps of each episode.
-    parallel_api_test(parallel_env(scenario=scenario), num_cycles=40)
+def test_parallel_api_real_config(scenario, backend_config):
+    # The real config, unmodified but for the backend: the first 40 steps of each episode.
+    parallel_api_test(parallel_env(scenario=scenario, config=backend_config), num_cycles=40)
 
 
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_parallel_seed(scenario, mode):
     parallel_seed_test(lambda: parallel_env(scenario=scenario, action_mode=mode))
+
+
+@pytest.mark.parametrize(("scenario", "mode", "backend"), _numpy_cases(), indirect=["backend"])
+def test_parallel_seed_short_missions(scenario, mode, backend_config):
+    # The seed test steps up to 2000 times per env: on numpy (~15 ms a step) the real mission
+    # would take a minute per case, so a 5 s mission (50 steps, ending by truncation).
+    parallel_seed_test(lambda: parallel_env(scenario=scenario, action_mode=mode, max_time=5.0, config=backend_config))
 
 
 @pytest.mark.filterwarnings("ignore:render_mode='human' needs an interactive")
