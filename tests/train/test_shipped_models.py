@@ -39,17 +39,75 @@ def test_shipped_model_acts_deterministically_in_its_mode(path):
     assert all(np.array_equal(first[a], again[a]) for a in first)
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
-def test_shipped_model_reproduces_its_published_return(path):
-    """The first published episode of each model and scenario, replayed through ``usv-formation evaluate``'s code."""
+def _published(path: Path) -> dict[str, dict[int, float]]:
+    """The returns of ``path``'s model in the published evaluation: ``{scenario: {seed: return}}``."""
     with open(RESULTS, newline="") as f:
         rows = [r for r in csv.DictReader(f) if r["policy"].rstrip("/").endswith(path.name)]
     assert rows, f"{RESULTS} has no episodes of {path.name}"
-    spec = rows[0]["policy"]
-    for scenario in dict.fromkeys(r["scenario"] for r in rows):
-        row = next(r for r in rows if r["scenario"] == scenario)
-        result = evaluate([f"ppo:{path}"], [scenario], [int(row["seed"])])
-        assert result.episodes[scenario][f"ppo:{path}"][0]["return"] == pytest.approx(float(row["return"]), abs=1e-9), (
-            f"{spec} on {scenario} seed {row['seed']} no longer scores as published: the env, the model or the loader changed; "
-            "re-run the README's evaluation command"
-        )
+    published: dict[str, dict[int, float]] = {}
+    for row in rows:
+        published.setdefault(row["scenario"], {})[int(row["seed"])] = float(row["return"])
+    return published
+
+
+SUBSET = 2
+"""Held-out seeds evaluated per model and scenario (the first of the published 100): ~2.5 s of CPU each."""
+
+TOLERANCE = 0.02
+"""How far the mean return over the subset may move, as a fraction of the seed-to-seed standard
+deviation of the published returns (of the 100 held-out seeds, same model and scenario).
+
+A change of CPU, BLAS or compiler perturbs the arithmetic in its last bits, as the numpy backend
+does against the compiled one (other summation orders, other libm): replayed on numpy over the
+first two held-out seeds, the returns moved by less than 1e-11 (residual model on paper2006 and
+random_current, velocity model, whose fleets collide, on paper2006 and random_obstacles): the
+closed loops do not amplify round-off within a mission, and 2 % of the spread leaves room for
+float32 inference that rounds otherwise on another CPU. A regression moves the mean by a sizable
+part of the spread: the residual model's lead over NSB on paper2006 is 0.8 of it (10.9 against a
+standard deviation of 13.6), so a policy that lost what it learnt fails by far. 2 % of the spread is
+0.27 to 0.75 in return for the residual model (returns -50 to -580) and 60 to 90 for the velocity
+model (returns -3,000 to -16,000)."""
+
+
+@pytest.fixture(scope="module", name="evaluations")
+def _evaluations():
+    """``{(model path, scenario): [episode metrics of the first SUBSET held-out seeds]}``, evaluated once."""
+    cache: dict[tuple[Path, str], list[dict]] = {}
+
+    def get(path: Path, scenario: str) -> list[dict]:
+        if (path, scenario) not in cache:
+            seeds = sorted(_published(path)[scenario])[:SUBSET]
+            cache[(path, scenario)] = evaluate([f"ppo:{path}"], [scenario], seeds).episodes[scenario][f"ppo:{path}"]
+        return cache[(path, scenario)]
+
+    return get
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
+def test_shipped_model_evaluates_identically_twice(path, evaluations):
+    """Same machine, same seed: a freshly loaded model's episode equals the earlier one in every metric, exactly."""
+    scenario = json.loads((path / "args.json").read_text())["scenario"]
+    seed = sorted(_published(path)[scenario])[0]
+    again = evaluate([f"ppo:{path}"], [scenario], [seed]).episodes[scenario][f"ppo:{path}"][0]
+    assert again == evaluations(path, scenario)[0]
+
+
+def _scenarios_of(path: Path) -> list[str]:
+    return list(_published(path))
+
+
+@pytest.mark.parametrize(
+    ("path", "scenario"), [pytest.param(p, s, id=f"{p.name}-{s}") for p in SHIPPED for s in _scenarios_of(p)]
+)
+def test_shipped_model_reproduces_its_published_mean_return(path, scenario, evaluations):
+    """The mean return over the first SUBSET held-out seeds, replayed through ``usv-formation evaluate``'s code."""
+    published = _published(path)[scenario]
+    seeds = sorted(published)[:SUBSET]
+    expected = float(np.mean([published[s] for s in seeds]))
+    spread = float(np.std(list(published.values()), ddof=1))
+    got = float(np.mean([episode["return"] for episode in evaluations(path, scenario)]))
+    assert got == pytest.approx(expected, abs=TOLERANCE * spread), (
+        f"{path.name} on {scenario}, seeds {seeds}: mean return {got:.3f} against the published {expected:.3f} "
+        f"(allowed: {TOLERANCE} x the seed-to-seed spread {spread:.1f}); the env, the model or the loader changed: "
+        "re-run the README's evaluation command"
+    )
