@@ -68,13 +68,15 @@ class _Batched:
         self.shape = (num_envs, 8, 2)
 
     def reset(self, seed=None):
-        pass
+        return np.zeros((*self.shape[:2], 3), np.float32)
 
     def nsb_action(self):
         return np.zeros(self.shape, np.float32)
 
     def step(self, actions):
         assert actions.shape == self.shape
+        batch = self.shape[0]
+        return np.zeros((*self.shape[:2], 3), np.float32), np.zeros(batch), np.zeros(batch, bool), np.zeros(batch, bool), {}
 
 
 def batched_env(scenario, num_envs, action_mode):

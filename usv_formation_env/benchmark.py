@@ -1,7 +1,8 @@
 """Throughput of the environments, side by side with PettingZoo MPE and VMAS: ``usv-formation benchmark``.
 
 Every measurement runs the same loop: draw random actions from a seeded generator,
-step, reset whatever finished, for a fixed number of steps after a warm-up; it is
+step, reset whatever finished, for a fixed number of steps after a warm-up (for this
+project's envs, the project's one episode runner, :func:`usv_formation_env.episodes.drive`); it is
 repeated and the median is reported (min and max too). Rates are env-steps/s (one
 env-step advances one episode by one decision step; a batch of B episodes makes B
 env-steps per call) and vessel-steps/s (env-steps times the number of agents).
@@ -150,6 +151,24 @@ class Workload:
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)  # more fields of the result
 
 
+def _episode_runner() -> Any:
+    """The project's episode runner (``episodes.py``) of the tree this harness belongs to.
+
+    Loaded by file path, not through the package, so that the timed loop is the same
+    when the package is imported from a baseline tree (``episodes.py`` imports numpy
+    only); only the envs and policies stepped come from the tree measured.
+    """
+    import importlib.util
+
+    name = "_usv_formation_benchmark_episodes"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name("episodes.py"))
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        sys.modules[name] = module
+    return sys.modules[name]
+
+
 def _env_arguments(overrides: Sequence[str], **mission: Any) -> dict[str, Any]:
     """How to build the benchmark env: its scenario name, or a config with the overrides.
 
@@ -184,18 +203,17 @@ def _pettingzoo_workload(policy: str = "random", n_vessels: int = N_AGENTS, over
     env = usv.parallel_env(**_env_arguments(set_overrides, **mission), action_mode="velocity")
     rng = np.random.default_rng(0)
     agents = env.possible_agents
-    nsb = NSBPolicy(env) if policy == "nsb" else None
+
+    def random_actions(observations: Any) -> dict[str, np.ndarray]:
+        draws = rng.uniform(-1.0, 1.0, size=(len(agents), 2)).astype(np.float32)
+        return {a: draws[i] for i, a in enumerate(agents)}
+
+    actor = NSBPolicy(env) if policy == "nsb" else random_actions
+    drive = _episode_runner().drive
     box = {"obs": env.reset(seed=0)[0]}
 
     def step() -> None:
-        if not env.agents:
-            box["obs"] = env.reset()[0]
-        if nsb is None:
-            draws = rng.uniform(-1.0, 1.0, size=(len(agents), 2)).astype(np.float32)
-            actions = {a: draws[i] for i, a in enumerate(agents)}
-        else:
-            actions = nsb(box["obs"])
-        box["obs"] = env.step(actions)[0]
+        box["obs"] = drive(env, actor, 1, box["obs"])[0]
 
     name = "pettingzoo_nsb" if policy == "nsb" else "pettingzoo"
     return Workload(step=step, warmup=20, name=name, batch=1, agents=n_vessels)
@@ -206,13 +224,17 @@ def _batched_workload(batch: int, policy: str = "random", overrides: Sequence[st
     import usv_formation_env as usv
 
     env = usv.batched_env(**_env_arguments(overrides), num_envs=batch, action_mode="velocity")
-    env.reset(seed=0)
     rng = np.random.default_rng(0)
     shape = (batch, env.n_vessels, 2)
 
+    def actor(observations: Any) -> np.ndarray:
+        return env.nsb_action() if policy == "nsb" else rng.uniform(-1.0, 1.0, size=shape).astype(np.float32)
+
+    drive = _episode_runner().drive
+    box = {"obs": env.reset(seed=0)}
+
     def step() -> None:
-        actions = env.nsb_action() if policy == "nsb" else rng.uniform(-1.0, 1.0, size=shape).astype(np.float32)
-        env.step(actions)
+        box["obs"] = drive(env, actor, 1, box["obs"])[0]
 
     name = "batched_nsb" if policy == "nsb" else "batched"
     return Workload(step=step, warmup=2, name=name, batch=batch, agents=env.n_vessels)
