@@ -55,8 +55,11 @@ def test_reference_table_equals_the_quintic_bit_for_bit():
 
 def test_benchmark_command_quick(tmp_path, capsys):
     path = tmp_path / "bench.json"
-    assert main(["benchmark", "--quick", "--no-competitors", "--seconds", "0.01", "--json", str(path)]) == 0
+    args = ["benchmark", "--quick", "--no-competitors", "--seconds", "0.01", "--json", str(path)]
+    assert main([*args, "--set", "env.k_nearest_vessels=2"]) == 0
     report = json.loads(path.read_text())
+    assert report["plan"]["overrides"] == ["env.k_nearest_vessels=2"]
+    assert report["command"].endswith("--set env.k_nearest_vessels=2")
     names = {(r["name"], r["batch"], r["agents"]) for r in report["results"]}
     assert {
         ("pettingzoo", 1, 8),

@@ -174,13 +174,3 @@ def test_reproduce_with_overrides_records_them(tmp_path):
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["overrides"] == ["n_vessels=4"] and metrics["config"]["n_vessels"] == 4
     assert metrics["config"]["world_sampler"] is None
-
-
-def test_benchmark_with_overrides_records_them(tmp_path):
-    out = tmp_path / "bench.json"
-    args = ("benchmark", "--quick", "--no-competitors", "--seconds", "0.01", "--json", str(out))
-    result = run_cli(*args, "--set", "env.k_nearest_vessels=2", timeout=300)
-    assert result.returncode == 0, result.stdout + result.stderr
-    report = json.loads(out.read_text())
-    assert report["plan"]["overrides"] == ["env.k_nearest_vessels=2"]
-    assert report["command"].endswith("--set env.k_nearest_vessels=2")
