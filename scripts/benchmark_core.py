@@ -52,7 +52,7 @@ def benchmark(scenario: str, batch_size: int, steps: int, repeats: int, warmup: 
     vessel_seconds = batch_size * config.n_vessels * steps * config.simulation.guidance_dt
     rates = [vessel_seconds / s for s in seconds]
     return {
-        "backend": sim.backend,
+        "backend": sim.backend.name,
         "batch_size": batch_size,
         "n_vessels": config.n_vessels,
         "guidance_steps": steps,

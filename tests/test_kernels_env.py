@@ -8,8 +8,8 @@ import pytest
 from usv_formation_env import FleetSimulation, make_config
 from usv_formation_env.config import config_from_dict
 from usv_formation_env.metrics import EpisodeTally
-from usv_formation_env.observation import build_observations, observation_layout
-from usv_formation_env.reward import REWARD_TERMS, score_step
+from usv_formation_env.observation import observation_layout
+from usv_formation_env.reward import REWARD_TERMS
 
 pytest.importorskip("numba")
 
@@ -34,6 +34,11 @@ def _pair(batch, **env):
     return [FleetSimulation(s.config, world=world) for s in sims]
 
 
+def _observations(sim, layout, state, nsb=None):
+    sigma_bd, sigma_dot_bd = sim.barycenter_reference(state.time)
+    return sim.backend.observations(layout, state, sigma_bd, sigma_dot_bd, sim.world.obstacles, nsb)
+
+
 def _random_state(sim, rng):
     state = sim.reset(list(range(sim.batch_size)))
     eta = state.eta.copy()
@@ -56,8 +61,7 @@ def test_observations_agree(env, batch):
     for include_nsb in (False, True):
         layout = observation_layout(numpy_sim.config.env, include_nsb=include_nsb)
         nsb = rng.normal(scale=30.0, size=(batch, 8, 2)) if include_nsb else None
-        a = build_observations(layout, numpy_sim.config.env, numpy_sim, state, nsb)
-        b = build_observations(layout, numba_sim.config.env, numba_sim, state, nsb)
+        a, b = (_observations(sim, layout, state, nsb) for sim in (numpy_sim, numba_sim))
         assert a.dtype == b.dtype == np.float32 and a.shape == b.shape == (batch, 8, layout.size)
         np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-5)
         present = [k for k, name in enumerate(layout.names) if name.endswith("_present")]
@@ -71,22 +75,22 @@ def test_observations_without_obstacles_agree():
     ]
     state = _random_state(sims[0], np.random.default_rng(1))
     layout = observation_layout(base.env, include_nsb=False)
-    a, b = (build_observations(layout, s.config.env, s, state) for s in sims)
+    a, b = (_observations(s, layout, state) for s in sims)
     np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-5)
 
 
 @pytest.mark.parametrize("batch", [3, 20])
 def test_reward_and_tally_agree(batch):
     rng = np.random.default_rng(2)
-    numpy_sim, _ = _pair(batch)
+    numpy_sim, numba_sim = _pair(batch)
     state = _random_state(numpy_sim, rng)
     command = rng.normal(scale=5.0, size=(batch, 8, 2))
     new_state, record = numpy_sim.step(state, command)
     sigma_bd = numpy_sim.barycenter_reference(new_state.time)[0]
     tally = EpisodeTally.empty(batch, 8, numpy_sim.world.obstacles.num_obstacles)
     for _ in range(3):  # the second and third calls see the contacts of the previous one
-        out_a, tally_a = score_step(numpy_sim.config, new_state, record, sigma_bd, tally, "numpy")
-        out_b, tally_b = score_step(numpy_sim.config, new_state, record, sigma_bd, tally, "numba")
+        out_a, tally_a = numpy_sim.backend.score(new_state, record, sigma_bd, tally)
+        out_b, tally_b = numba_sim.backend.score(new_state, record, sigma_bd, tally)
         assert out_a.contacts.sum() > 0
         for name in (
             "reward",

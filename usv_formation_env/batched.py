@@ -3,7 +3,7 @@
 :class:`BatchedFleetEnv` is the one implementation of the RL environment. It decodes
 the actions (:mod:`~usv_formation_env.actions`), advances the simulation core
 (:class:`~usv_formation_env.simulation.FleetSimulation`), scores the step
-(:func:`~usv_formation_env.reward.score_step`), builds the observations
+(:func:`~usv_formation_env.reward.score_step`, by the simulation's backend), builds the observations
 (:mod:`~usv_formation_env.observation`), keeps each episode's bookkeeping and restarts
 finished episodes. Every adapter runs it: the PettingZoo env ``usv_formation_v0`` is
 the batch of one without automatic reset, the stable-baselines3 ``VecEnv`` and the
@@ -73,9 +73,9 @@ from .config import ConfigError, FleetConfig, config_from_dict
 from .geometry import unit_or_default
 from .guidance.nsb import GuidanceOutput
 from .metrics import EpisodeTally, barycenter_error, formation_error, vessel_clearance
-from .observation import Layout, build_observations, build_state, observation_layout, state_layout
+from .observation import Layout, build_state, observation_layout, state_layout
 from .obstacles import closest_obstacle_points
-from .reward import REWARD_TERMS, RewardOutput, score_step
+from .reward import REWARD_TERMS, RewardOutput
 from .scenarios import make_config, world_sampler_for
 from .simulation import FleetSimulation, FleetState, StepRecord
 from .world import World, episode_world_rng
@@ -284,13 +284,15 @@ class BatchedFleetEnv:
         nsb = None
         if self.action_mode == "residual":
             nsb = action_to_velocity(self.nsb_action(), self.config.env.velocity_scale)
-        return build_observations(
-            self.observation_layout, self.config.env, self.simulation, self.fleet_state, nsb, reference=self._reference
-        )
+        sim, state = self.simulation, self.fleet_state
+        sigma_bd, sigma_dot_bd = sim.barycenter_reference(state.time) if self._reference is None else self._reference
+        return sim.backend.observations(self.observation_layout, state, sigma_bd, sigma_dot_bd, sim.world.obstacles, nsb)
 
     def state(self) -> np.ndarray:
         """Global state vectors, float32 (B, S); fields in ``state_layout``."""
-        return build_state(self.state_layout, self.simulation, self.fleet_state)
+        sim, state = self.simulation, self.fleet_state
+        sigma_bd, sigma_dot_bd = sim.barycenter_reference(state.time)
+        return build_state(self.state_layout, state, sigma_bd, sigma_dot_bd, sim.world.current)
 
     # ------------------------------------------------------------ seeds and worlds
     def _seed_slot(self, b: int, seed: int | None) -> int:
@@ -453,7 +455,7 @@ class BatchedFleetEnv:
         sim = self.simulation
         state, record = sim.step_thrust(self._state, command) if thrust else sim.step(self._state, command)
         reference = sim.barycenter_reference(state.time)
-        out, tally = score_step(self.config, state, record, reference[0], self._tally, sim.backend)
+        out, tally = sim.backend.score(state, record, reference[0], self._tally)
         steps = self._steps + 1
         returns = self._returns + out.reward
         truncated = steps >= self._guidance_steps

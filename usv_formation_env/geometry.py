@@ -9,10 +9,12 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "UNIT_EPS",
     "closest_point_on_segments",
     "pinv_sym2",
     "pinv_sym2_entries",
     "rotation_2d",
+    "unit_entries",
     "unit_or_default",
     "wrap_angle",
 ]
@@ -54,16 +56,26 @@ def closest_point_on_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np
     return a + t[..., None] * ab
 
 
-def unit_or_default(vec: np.ndarray, eps: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
-    """Unit vectors and norms of ``vec`` (..., 2); a vector shorter than eps maps to north.
+UNIT_EPS = 1e-9
+"""Length below which :func:`unit_entries` maps a vector to north, m."""
+
+
+def unit_entries(x_n, x_e, eps=UNIT_EPS):
+    """Unit vector and norm of (x_n, x_e), elementwise: (u_n, u_e, norm); a vector shorter than eps maps to north.
 
     The fallback guards the obstacle task's r_hat when a vessel sits on an obstacle
     point: any fixed unit vector keeps the task well defined there.
     """
-    norm = np.sqrt(np.einsum("...i,...i->...", vec, vec))
+    norm = np.sqrt(x_n * x_n + x_e * x_e)
     safe = norm > eps
-    unit = np.where(safe[..., None], vec / np.where(safe, norm, 1.0)[..., None], np.array([1.0, 0.0]))
-    return unit, norm
+    scale = select(safe, norm, 1.0)
+    return select(safe, x_n / scale, 1.0), select(safe, x_e / scale, 0.0), norm
+
+
+def unit_or_default(vec: np.ndarray, eps: float = UNIT_EPS) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors and norms of ``vec`` (..., 2), as :func:`unit_entries`: shapes (..., 2) and (...)."""
+    u_n, u_e, norm = unit_entries(vec[..., 0], vec[..., 1], eps)
+    return np.stack([u_n, u_e], axis=-1), norm
 
 
 def pinv_sym2_entries(a, b, d, rtol=1e-9):

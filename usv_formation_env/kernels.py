@@ -33,19 +33,16 @@ import numpy as np
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from . import control, dynamics, geometry, metrics, observation, obstacles, reward, vecmath
+from .backend import NumpyBackend
+from .config import ControllerConfig, VesselConfig
 from .guidance import nsb
 from .metrics import EpisodeTally
 from .reward import REWARD_TERMS, RewardOutput
 
-__all__ = ["advance_kernel", "available", "nsb_kernel"]
+__all__ = ["PARALLEL_MIN_BATCH", "NumbaBackend"]
 
 PARALLEL_MIN_BATCH = 16
 """Batches at least this large run episodes on all cores (numba prange)."""
-
-
-def available() -> bool:
-    """True: this module imported, so numba is installed."""
-    return True
 
 
 def _select_scalar(condition, if_true, if_false):
@@ -172,15 +169,26 @@ def _take_smallest(keys, taken):
 
 _sequential = _compile(nsb.sequential_level, select=_select)
 _augmented = _compile(nsb.augmented_level, select=_select, project=_project)
+_augmented_command = _compile(nsb.augmented_command, project=_project)
 _pinv2 = _compile(geometry.pinv_sym2_entries, select=_select)
+_unit = _compile(geometry.unit_entries, select=_select)
+_barycenter_task = _compile(nsb.barycenter_task_velocity)
+_slot_error = _compile(nsb.slot_error)
+_formation_task = _compile(nsb.formation_task_velocity)
+_candidate_active = _compile(nsb.candidate_active)
+_vessels_first = _compile(nsb.vessels_come_first)
+_priority_key = _compile(nsb.priority_key, select=_select)
+_k_smallest = _compile(nsb.k_smallest)
+_task_level = _compile(nsb.task_level, select=_select)
+_obstacle_gain = _compile(nsb.obstacle_gain, select=_select)
+_obstacle_task_error = _compile(nsb.obstacle_task_error, select=_select)
 
-_UNIT_EPS = 1e-9  # as geometry.unit_or_default: a shorter offset maps to north
 # Parameter tuples travel as float64 arrays (numba unboxes a tuple of floats about 30 times
-# slower than an array) and become tuples again inside the compiled loops.
-NUM_COEFFICIENTS = 10
-NUM_GAINS = 14
-NUM_NSB_PARAMS = 8
-_GROUP_OFFSET = nsb._GROUP_OFFSET
+# slower than an array) and become tuples again inside the compiled loops; their lengths
+# come from the definitions of the tuples.
+NUM_COEFFICIENTS = len(dynamics.VesselModel.from_config(VesselConfig()).coefficients)
+NUM_GAINS = len(control.controller_gains(ControllerConfig()))
+NUM_NSB_PARAMETERS = len(nsb.NsbParameters._fields)
 
 
 # Rows of the per-episode work array of _advance_loop (one column per vessel).
@@ -265,53 +273,15 @@ def _advance_loop(
 _serial, _parallel = _loop_pair(_advance_loop)
 
 
-def advance_kernel(
-    eta: np.ndarray,
-    nu: np.ndarray,
-    surge_int: np.ndarray,
-    yaw_int: np.ndarray,
-    course_cmd: np.ndarray,
-    command: np.ndarray,
-    thrust: bool,
-    coef: np.ndarray,
-    gains: np.ndarray,
-    current: np.ndarray,
-    segments: np.ndarray,
-    orientation: np.ndarray,
-    valid: np.ndarray,
-    control_steps: int,
-    physics_steps: int,
-    dt: float,
-    control_dt: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Advance the arrays in place over one guidance step; returns (tau_sq_sum, min_ves, min_obs).
-
-    Shapes as in :class:`~usv_formation_env.simulation.FleetState` and
-    :class:`~usv_formation_env.obstacles.ObstacleField`; every array must be C-contiguous
-    float64 (bool for ``valid``) and is modified in place; ``coef`` and ``gains`` are the
-    tuples of :attr:`VesselModel.coefficients` and :func:`controller_gains` as float64 arrays.
-    """
-    batch, n = eta.shape[:2]
-    tau_sq = np.empty((batch, n, 2))  # the loop writes every entry
-    min_ves = np.empty((batch, n, n))
-    min_obs = np.empty((batch, n, segments.shape[1]))
-    loop = _parallel if batch >= PARALLEL_MIN_BATCH else _serial
-    loop(
-        eta, nu, surge_int, yaw_int, course_cmd, command, thrust, coef, gains, current,
-        segments, orientation, valid, control_steps, physics_steps, dt, control_dt,
-        tau_sq, min_ves, min_obs,
-    )  # fmt: skip
-    return tau_sq, min_ves, min_obs
-
-
 def _nsb_loop(
     positions, offsets, sigma_bd, sigma_dot_bd, segments, orientation, valid, params, num_levels,
     velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error,
 ):  # fmt: skip
-    safe, lam_b, lam_f, lam_o, factor, literal_flag, set_based_flag, augmented_flag = to_fixed_tuple(params, NUM_NSB_PARAMS)
-    literal = literal_flag > 0.5
-    set_based = set_based_flag > 0.5
-    augmented = augmented_flag > 0.5
+    p = nsb.NsbParameters(*to_fixed_tuple(params, NUM_NSB_PARAMETERS))
+    safe = p.safe_distance
+    literal = p.literal_rule > 0.5
+    set_based = p.set_based > 0.5
+    augmented = p.augmented > 0.5
     batch, n = positions.shape[0], positions.shape[1]
     num_obs = segments.shape[1]
     num_cand = num_obs + n
@@ -321,11 +291,10 @@ def _nsb_loop(
         cand_re = np.empty(num_cand)
         cand_pn = np.empty(num_cand)
         cand_pe = np.empty(num_cand)
+        cand_on = np.empty(num_cand, dtype=np.bool_)
         cand_key = np.empty(num_cand)
-        taken = np.zeros(num_cand, dtype=np.bool_)
         null = np.empty((n, 3))
         acc = np.zeros((n, 2))
-        # Eq. (9) and eq. (12) in closed form.
         mean_n = 0.0
         mean_e = 0.0
         for i in range(n):
@@ -333,18 +302,18 @@ def _nsb_loop(
             mean_e += positions[b, i, 1]
         mean_n /= n
         mean_e /= n
-        v_b[b, 0] = sigma_dot_bd[b, 0] + lam_b * (sigma_bd[b, 0] - mean_n)
-        v_b[b, 1] = sigma_dot_bd[b, 1] + lam_b * (sigma_bd[b, 1] - mean_e)
+        v_b[b, 0] = _barycenter_task(sigma_dot_bd[b, 0], p.lambda_b, sigma_bd[b, 0], mean_n)
+        v_b[b, 1] = _barycenter_task(sigma_dot_bd[b, 1], p.lambda_b, sigma_bd[b, 1], mean_e)
         err_n = 0.0
         err_e = 0.0
         for i in range(n):
-            err_n += offsets[b, i, 0] - (positions[b, i, 0] - mean_n)
-            err_e += offsets[b, i, 1] - (positions[b, i, 1] - mean_e)
+            err_n += _slot_error(offsets[b, i, 0], positions[b, i, 0], mean_n)
+            err_e += _slot_error(offsets[b, i, 1], positions[b, i, 1], mean_e)
         err_n /= n
         err_e /= n
         for i in range(n):
-            v_f[b, i, 0] = lam_f * (offsets[b, i, 0] - (positions[b, i, 0] - mean_n) - err_n)
-            v_f[b, i, 1] = lam_f * (offsets[b, i, 1] - (positions[b, i, 1] - mean_e) - err_e)
+            v_f[b, i, 0] = _formation_task(p.lambda_f, _slot_error(offsets[b, i, 0], positions[b, i, 0], mean_n), err_n)
+            v_f[b, i, 1] = _formation_task(p.lambda_f, _slot_error(offsets[b, i, 1], positions[b, i, 1], mean_e), err_e)
         for i in range(n):
             p_n = positions[b, i, 0]
             p_e = positions[b, i, 1]
@@ -353,8 +322,7 @@ def _nsb_loop(
             # Candidates: the closest point of every obstacle, then every other vessel.
             for o in range(num_obs):
                 off_n, off_e, inside = _obstacle_offset(p_n, p_e, segments, orientation, b, o)
-                norm = np.sqrt(off_n * off_n + off_e * off_e)
-                rn, re = (off_n / norm, off_e / norm) if norm > _UNIT_EPS else (1.0, 0.0)
+                rn, re, norm = _unit(off_n, off_e)
                 cand_pn[o] = p_n - off_n
                 cand_pe[o] = p_e - off_e
                 if inside:
@@ -364,10 +332,7 @@ def _nsb_loop(
                 cand_re[o] = re
             for j in range(n):
                 c = num_obs + j
-                rel_n = p_n - positions[b, j, 0]
-                rel_e = p_e - positions[b, j, 1]
-                norm = np.sqrt(rel_n * rel_n + rel_e * rel_e)
-                cand_rn[c], cand_re[c] = (rel_n / norm, rel_e / norm) if norm > _UNIT_EPS else (1.0, 0.0)
+                cand_rn[c], cand_re[c], norm = _unit(p_n - positions[b, j, 0], p_e - positions[b, j, 1])
                 cand_d[c] = np.inf if j == i else norm
                 cand_pn[c] = positions[b, j, 0]
                 cand_pe[c] = positions[b, j, 1]
@@ -375,62 +340,41 @@ def _nsb_loop(
             closest_obstacle = np.inf
             count = 0
             for c in range(num_cand):
-                on = cand_d[c] < safe
-                if set_based and on:
-                    on = cand_rn[c] * nom_n + cand_re[c] * nom_e < 0.0
+                on = _candidate_active(cand_d[c], cand_rn[c], cand_re[c], nom_n, nom_e, safe, set_based)
+                cand_on[c] = on
                 if on:
                     count += 1
                     if c >= num_obs:
                         closest_vessel = min(closest_vessel, cand_d[c])
                     else:
                         closest_obstacle = min(closest_obstacle, cand_d[c])
-                    cand_key[c] = cand_d[c]
-                else:
-                    cand_key[c] = np.inf
-            vessels_first = closest_vessel > factor * closest_obstacle
+            vessels_first = _vessels_first(closest_vessel, closest_obstacle, p.vessel_priority_factor)
             for c in range(num_cand):
-                if cand_key[c] < np.inf:
-                    if not literal:
-                        if c >= num_obs:
-                            cand_key[c] = factor * cand_d[c]
-                    elif (c >= num_obs) != vessels_first:
-                        cand_key[c] = cand_d[c] + _GROUP_OFFSET
-                taken[c] = False
-            # The num_levels smallest keys, ties to the lower index (a stable sort).
+                cand_key[c] = _priority_key(cand_d[c], c >= num_obs, cand_on[c], literal, p.vessel_priority_factor, vessels_first)
+            order = _k_smallest(cand_key, num_levels)
             chosen = 0
-            for level in range(num_levels):
-                pick = _take_smallest(cand_key, taken)
-                if pick < 0:
-                    active[b, i, level] = False
-                    distance[b, i, level] = np.inf
-                    r_hat[b, i, level, 0] = 0.0
-                    r_hat[b, i, level, 1] = 0.0
-                    point[b, i, level, 0] = p_n
-                    point[b, i, level, 1] = p_e
-                    is_vessel[b, i, level] = False
-                    source[b, i, level] = -1
-                else:
-                    chosen += 1
-                    active[b, i, level] = True
-                    distance[b, i, level] = cand_d[pick]
-                    r_hat[b, i, level, 0] = cand_rn[pick]
-                    r_hat[b, i, level, 1] = cand_re[pick]
-                    point[b, i, level, 0] = cand_pn[pick]
-                    point[b, i, level, 1] = cand_pe[pick]
-                    is_vessel[b, i, level] = pick >= num_obs
-                    source[b, i, level] = pick
-            dropped[b, i] = count - chosen
             worst = 0.0
             for level in range(num_levels):
-                if active[b, i, level]:
-                    worst = max(worst, safe - distance[b, i, level])
+                pick = order[level]
+                on = cand_on[pick]
+                chosen += on
+                active[b, i, level] = on
+                (
+                    distance[b, i, level], r_hat[b, i, level, 0], r_hat[b, i, level, 1], point[b, i, level, 0],
+                    point[b, i, level, 1], is_vessel[b, i, level], source[b, i, level],
+                ) = _task_level(
+                    on, cand_d[pick], cand_rn[pick], cand_re[pick], cand_pn[pick], cand_pe[pick], pick >= num_obs, pick,
+                    p_n, p_e,
+                )  # fmt: skip
+                worst = max(worst, _obstacle_task_error(safe, distance[b, i, level], on))
+            dropped[b, i] = count - chosen
             error[b, i] = worst
             # Composition (the elementwise levels of guidance.nsb).
             if not augmented:
                 x_n, x_e = nom_n, nom_e
                 for level in range(num_levels - 1, -1, -1):
                     on = active[b, i, level]
-                    gain = lam_o * (safe - distance[b, i, level]) if on else lam_o * safe
+                    gain = _obstacle_gain(p.lambda_o, safe, distance[b, i, level], on)
                     x_n, x_e = _sequential(x_n, x_e, r_hat[b, i, level, 0], r_hat[b, i, level, 1], gain, on)
                 velocity[b, i, 0] = x_n
                 velocity[b, i, 1] = x_e
@@ -438,7 +382,7 @@ def _nsb_loop(
                 a_n, a_e, p00, p01, p11 = 0.0, 0.0, 1.0, 0.0, 1.0
                 for level in range(num_levels):
                     on = active[b, i, level]
-                    gain = lam_o * (safe - distance[b, i, level]) if on else lam_o * safe
+                    gain = _obstacle_gain(p.lambda_o, safe, distance[b, i, level], on)
                     a_n, a_e, p00, p01, p11 = _augmented(
                         a_n, a_e, p00, p01, p11, r_hat[b, i, level, 0], r_hat[b, i, level, 1], gain, on
                     )
@@ -460,54 +404,16 @@ def _nsb_loop(
                 f_n, f_e = _project(null[i, 0], null[i, 1], null[i, 2], v_f[b, i, 0], v_f[b, i, 1])
                 sf_n += f_n
                 sf_e += f_e
-            i00, i01, i11 = _pinv2(s00, s01, s11, 1e-9)
+            i00, i01, i11 = _pinv2(s00, s01, s11)
             c_n, c_e = _project(i00, i01, i11, sf_n, sf_e)
             for i in range(n):
                 f_n, f_e = _project(null[i, 0], null[i, 1], null[i, 2], v_f[b, i, 0], v_f[b, i, 1])
-                cb_n, cb_e = _project(null[i, 0], null[i, 1], null[i, 2], c_n, c_e)
-                vb_n, vb_e = _project(null[i, 0], null[i, 1], null[i, 2], v_b[b, 0], v_b[b, 1])
-                velocity[b, i, 0] = acc[i, 0] + vb_n + f_n - cb_n
-                velocity[b, i, 1] = acc[i, 1] + vb_e + f_e - cb_e
+                velocity[b, i, 0], velocity[b, i, 1] = _augmented_command(
+                    acc[i, 0], acc[i, 1], null[i, 0], null[i, 1], null[i, 2], f_n, f_e, v_b[b, 0], v_b[b, 1], c_n, c_e
+                )
 
 
 _nsb_serial, _nsb_parallel = _loop_pair(_nsb_loop)
-
-
-def nsb_kernel(
-    params: np.ndarray,
-    num_levels: int,
-    positions: np.ndarray,
-    offsets: np.ndarray,
-    sigma_bd: np.ndarray,
-    sigma_dot_bd: np.ndarray,
-    segments: np.ndarray,
-    orientation: np.ndarray,
-    valid: np.ndarray,
-) -> tuple[np.ndarray, ...]:
-    """NSB command and obstacle tasks, compiled (the loops of :func:`~usv_formation_env.guidance.nsb.nsb_velocity`).
-
-    ``params`` = (safe_distance, lambda_b, lambda_f, lambda_o, vessel_priority_factor,
-    literal rule, set-based activation, augmented projection) as a float64 array (flags 0 or 1). Returns (velocity, v_b,
-    v_f, active, distance, r_hat, point, is_vessel, source, dropped, obstacle_error).
-    """
-    batch, n = positions.shape[:2]
-    velocity = np.empty((batch, n, 2))
-    v_b = np.empty((batch, 2))
-    v_f = np.empty((batch, n, 2))
-    active = np.empty((batch, n, num_levels), dtype=np.bool_)
-    distance = np.empty((batch, n, num_levels))
-    r_hat = np.empty((batch, n, num_levels, 2))
-    point = np.empty((batch, n, num_levels, 2))
-    is_vessel = np.empty((batch, n, num_levels), dtype=np.bool_)
-    source = np.empty((batch, n, num_levels), dtype=np.int64)
-    dropped = np.empty((batch, n), dtype=np.int64)
-    error = np.empty((batch, n))
-    loop = _nsb_parallel if batch >= PARALLEL_MIN_BATCH else _nsb_serial
-    loop(
-        positions, offsets, sigma_bd, sigma_dot_bd, segments, orientation, valid, params, num_levels,
-        velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error,
-    )  # fmt: skip
-    return velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error
 
 
 # --------------------------------------------------------------------------- observations
@@ -596,23 +502,6 @@ def _observation_loop(
 
 
 _observation_serial, _observation_parallel = _loop_pair(_observation_loop)
-
-
-def observation_kernel(layout, env, field, state, sigma_bd, sigma_dot_bd, nsb_velocity) -> np.ndarray:
-    """:func:`~usv_formation_env.observation.build_observations`, compiled: float32 (B, n, layout.size)."""
-    eta = state.eta
-    batch, n = eta.shape[:2]
-    out = np.empty((batch, n, layout.size), dtype=np.float32)
-    has_nsb = nsb_velocity is not None
-    nsb = np.ascontiguousarray(nsb_velocity) if has_nsb else np.zeros((batch, n, 2))
-    loop = _observation_parallel if batch >= PARALLEL_MIN_BATCH else _observation_serial
-    loop(
-        np.ascontiguousarray(eta), np.ascontiguousarray(state.nu), np.ascontiguousarray(state.offsets),
-        np.ascontiguousarray(sigma_bd), np.ascontiguousarray(sigma_dot_bd), nsb, has_nsb,
-        field.segments, field.orientation, field.valid, env.k_nearest_vessels, env.k_nearest_obstacles,
-        layout.low, layout.high, out,
-    )  # fmt: skip
-    return out
 
 
 # --------------------------------------------------------------------------- reward and tally
@@ -706,52 +595,136 @@ def _reward_weights(weights) -> np.ndarray:
     )
 
 
-def score_kernel(config, state, record, sigma_bd, tally):
-    """:func:`~usv_formation_env.reward.score_step`, compiled: (RewardOutput, EpisodeTally)."""
-    positions = np.ascontiguousarray(state.eta[..., :2])
-    batch, n = positions.shape[:2]
-    num_obs = record.min_obstacle_distance.shape[2]
-    if tally.obstacle_contact.shape[2] != num_obs:
-        raise ValueError(f"tally has {tally.obstacle_contact.shape[2]} obstacle slots, the step record {num_obs}")
-    rows = np.empty((10, batch))  # fe, be, violation, effort, reward, then the five terms
-    counts = np.empty((2, batch), dtype=np.int64)  # contacts, onsets
-    clearance = np.empty((batch, n))
-    vessel_contact = np.empty((batch, n, n), dtype=np.bool_)
-    obstacle_contact = np.empty((batch, n, num_obs), dtype=np.bool_)
-    collisions = tally.collisions.copy()
-    violations = tally.clearance_violations.copy()
-    min_clearance = tally.min_clearance_m.copy()
-    effort_sum = tally.control_effort_sum.copy()
-    fe, be, violation, effort, reward = rows[0], rows[1], rows[2], rows[3], rows[4]
-    terms = rows[5:]
-    loop = _score_parallel if batch >= PARALLEL_MIN_BATCH else _score_serial
-    loop(
-        positions, np.ascontiguousarray(state.offsets), np.ascontiguousarray(sigma_bd), record.tau_mean_square,
-        record.min_vessel_distance, record.min_obstacle_distance, _reward_weights(config.reward),
-        config.guidance.safe_distance, config.vessel.hull_radius, tally.vessel_contact, tally.obstacle_contact,
-        collisions, violations, min_clearance, effort_sum,
-        fe, be, clearance, violation, vessel_contact, obstacle_contact, counts[0], effort, terms, reward, counts[1],
-    )  # fmt: skip
-    out = RewardOutput(
-        reward=reward,
-        terms=dict(zip(REWARD_TERMS, terms)),
-        cost=counts[0].astype(float),
-        formation_error_m=fe,
-        barycenter_error_m=be,
-        clearance_m=clearance,
-        clearance_violation=violation,
-        vessel_contact=vessel_contact,
-        obstacle_contact=obstacle_contact,
-        control_effort=effort,
-        contacts=counts[0],
-    )
-    new_tally = EpisodeTally(
-        steps=tally.steps + 1,
-        collisions=collisions,
-        clearance_violations=violations,
-        min_clearance_m=min_clearance,
-        control_effort_sum=effort_sum,
-        vessel_contact=vessel_contact,
-        obstacle_contact=obstacle_contact,
-    )
-    return out, new_tally
+def _loop(pair: tuple[Callable, Callable], batch: int) -> Callable:
+    """The serial or the parallel version of a loop, by batch size."""
+    return pair[1] if batch >= PARALLEL_MIN_BATCH else pair[0]
+
+
+class NumbaBackend(NumpyBackend):
+    """The step compiled: the interface of :class:`~usv_formation_env.backend.NumpyBackend` over the loops above.
+
+    Every array handed to a loop is C-contiguous float64 (bool for flags); the loops write
+    their outputs into arrays allocated here.
+    """
+
+    name = "numba"
+
+    def __init__(self, config) -> None:
+        super().__init__(config)
+        self._coefficients = np.array(self.model.coefficients, dtype=float)
+        self._gains = np.array(control.controller_gains(config.controller), dtype=float)
+        self._nsb_params = np.array(nsb.NsbParameters.from_config(config.guidance), dtype=float)
+
+    def advance(self, state, command, thrust, current, field):
+        sim = self.config.simulation
+        eta, nu = np.array(state.eta, order="C"), np.array(state.nu, order="C")
+        ctrl = state.controller
+        surge, yaw, course = (
+            np.array(x, dtype=float, order="C") for x in (ctrl.surge_integral, ctrl.yaw_integral, ctrl.course_command)
+        )
+        batch, n = eta.shape[:2]
+        tau_sq = np.empty((batch, n, 2))  # the loop writes every entry
+        min_ves = np.empty((batch, n, n))
+        min_obs = np.empty((batch, n, field.num_obstacles))
+        _loop((_serial, _parallel), batch)(
+            eta, nu, surge, yaw, course, np.ascontiguousarray(command), thrust, self._coefficients, self._gains,
+            np.ascontiguousarray(current), np.ascontiguousarray(field.segments), np.ascontiguousarray(field.orientation),
+            np.ascontiguousarray(field.valid), sim.control_steps_per_guidance, sim.physics_steps_per_control, sim.dt,
+            sim.control_dt, tau_sq, min_ves, min_obs,
+        )  # fmt: skip
+        if not thrust:
+            ctrl = control.ControllerState(surge_integral=surge, yaw_integral=yaw, course_command=course)
+        return eta, nu, ctrl, tau_sq, min_ves, min_obs
+
+    def nsb(self, state, sigma_bd, sigma_dot_bd, field):
+        positions, offsets = state.positions, state.offsets
+        batch, n = positions.shape[:2]
+        num_levels = min(self.config.guidance.max_obstacle_tasks, field.num_obstacles + n)
+        velocity = np.empty((batch, n, 2))
+        v_b = np.empty((batch, 2))
+        v_f = np.empty((batch, n, 2))
+        active = np.empty((batch, n, num_levels), dtype=np.bool_)
+        distance = np.empty((batch, n, num_levels))
+        r_hat = np.empty((batch, n, num_levels, 2))
+        point = np.empty((batch, n, num_levels, 2))
+        is_vessel = np.empty((batch, n, num_levels), dtype=np.bool_)
+        source = np.empty((batch, n, num_levels), dtype=np.int64)
+        dropped = np.empty((batch, n), dtype=np.int64)
+        error = np.empty((batch, n))
+        _loop((_nsb_serial, _nsb_parallel), batch)(
+            np.ascontiguousarray(positions), np.ascontiguousarray(offsets), sigma_bd, sigma_dot_bd,
+            np.ascontiguousarray(field.segments), np.ascontiguousarray(field.orientation), np.ascontiguousarray(field.valid),
+            self._nsb_params, num_levels, velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped,
+            error,
+        )  # fmt: skip
+        tasks = nsb.ObstacleTasks(
+            active=active, distance=distance, r_hat=r_hat, point=point, is_vessel=is_vessel, source=source, dropped=dropped
+        )
+        return nsb.GuidanceOutput(
+            velocity=velocity, barycenter_velocity=v_b, formation_velocity=v_f, obstacle_tasks=tasks, obstacle_error=error
+        )
+
+    def observations(self, layout, state, sigma_bd, sigma_dot_bd, field, nsb_velocity):
+        env = self.config.env
+        observation.check_layout(layout, env, nsb_velocity)
+        eta = state.eta
+        batch, n = eta.shape[:2]
+        out = np.empty((batch, n, layout.size), dtype=np.float32)
+        has_nsb = nsb_velocity is not None
+        nsb_command = np.ascontiguousarray(nsb_velocity) if has_nsb else np.zeros((batch, n, 2))
+        _loop((_observation_serial, _observation_parallel), batch)(
+            np.ascontiguousarray(eta), np.ascontiguousarray(state.nu), np.ascontiguousarray(state.offsets),
+            np.ascontiguousarray(sigma_bd), np.ascontiguousarray(sigma_dot_bd), nsb_command, has_nsb,
+            field.segments, field.orientation, field.valid, env.k_nearest_vessels, env.k_nearest_obstacles,
+            layout.low, layout.high, out,
+        )  # fmt: skip
+        return out
+
+    def score(self, state, record, sigma_bd, tally):
+        config = self.config
+        positions = np.ascontiguousarray(state.eta[..., :2])
+        batch, n = positions.shape[:2]
+        num_obs = record.min_obstacle_distance.shape[2]
+        if tally.obstacle_contact.shape[2] != num_obs:
+            raise ValueError(f"tally has {tally.obstacle_contact.shape[2]} obstacle slots, the step record {num_obs}")
+        rows = np.empty((10, batch))  # fe, be, violation, effort, reward, then the five terms
+        counts = np.empty((2, batch), dtype=np.int64)  # contacts, onsets
+        clearance = np.empty((batch, n))
+        vessel_contact = np.empty((batch, n, n), dtype=np.bool_)
+        obstacle_contact = np.empty((batch, n, num_obs), dtype=np.bool_)
+        collisions = tally.collisions.copy()
+        violations = tally.clearance_violations.copy()
+        min_clearance = tally.min_clearance_m.copy()
+        effort_sum = tally.control_effort_sum.copy()
+        fe, be, violation, effort, reward = rows[0], rows[1], rows[2], rows[3], rows[4]
+        terms = rows[5:]
+        _loop((_score_serial, _score_parallel), batch)(
+            positions, np.ascontiguousarray(state.offsets), np.ascontiguousarray(sigma_bd), record.tau_mean_square,
+            record.min_vessel_distance, record.min_obstacle_distance, _reward_weights(config.reward),
+            config.guidance.safe_distance, config.vessel.hull_radius, tally.vessel_contact, tally.obstacle_contact,
+            collisions, violations, min_clearance, effort_sum,
+            fe, be, clearance, violation, vessel_contact, obstacle_contact, counts[0], effort, terms, reward, counts[1],
+        )  # fmt: skip
+        out = RewardOutput(
+            reward=reward,
+            terms=dict(zip(REWARD_TERMS, terms)),
+            cost=counts[0].astype(float),
+            formation_error_m=fe,
+            barycenter_error_m=be,
+            clearance_m=clearance,
+            clearance_violation=violation,
+            vessel_contact=vessel_contact,
+            obstacle_contact=obstacle_contact,
+            control_effort=effort,
+            contacts=counts[0],
+        )
+        new_tally = EpisodeTally(
+            steps=tally.steps + 1,
+            collisions=collisions,
+            clearance_violations=violations,
+            min_clearance_m=min_clearance,
+            control_effort_sum=effort_sum,
+            vessel_contact=vessel_contact,
+            obstacle_contact=obstacle_contact,
+        )
+        return out, new_tally

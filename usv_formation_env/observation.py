@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import EnvConfig, FleetConfig
-from .obstacles import closest_obstacle_points
-from .simulation import FleetSimulation, FleetState, compiled_kernels
+from .obstacles import ObstacleField, closest_obstacle_points
+from .state import FleetState
 
 __all__ = [
     "POSITION_BOUND_M",
@@ -176,36 +176,37 @@ def _clip_cast(values: np.ndarray, layout: Layout) -> np.ndarray:
     return np.clip(values, layout.low, layout.high).astype(np.float32)
 
 
-def build_observations(
-    layout: Layout,
-    env: EnvConfig,
-    sim: FleetSimulation,
-    state: FleetState,
-    nsb_velocity: np.ndarray | None = None,
-    reference: tuple[np.ndarray, np.ndarray] | None = None,
-) -> np.ndarray:
-    """Observations of every vessel, float32, shape (B, n, layout.size).
-
-    Args:
-        layout: from :func:`observation_layout` with the same ``env``.
-        env: env settings (k nearest vessels and obstacles).
-        sim: the simulation (world, barycenter reference).
-        state: fleet state.
-        nsb_velocity: the NSB command the residual mode adds to, NED, m/s, (B, n, 2);
-            required exactly when the layout has the ``nsb`` fields.
-        reference: ``sim.barycenter_reference(state.time)`` if already computed.
-    """
+def check_layout(layout: Layout, env: EnvConfig, nsb_velocity: np.ndarray | None) -> None:
+    """Raise ValueError unless ``layout`` is :func:`observation_layout` of ``env`` with the NSB fields iff ``nsb_velocity``."""
     has_nsb = "nsb_x" in layout.names
     if has_nsb != (nsb_velocity is not None):
         raise ValueError("nsb_velocity must be given exactly when the layout includes the NSB command (residual mode)")
     expected = 11 + 5 * env.k_nearest_vessels + 3 * env.k_nearest_obstacles + 2 * has_nsb
     if expected != layout.size:
         raise ValueError(f"observation has {expected} fields, layout has {layout.size}: layout built for other env settings?")
-    sigma_bd, sigma_dot_bd = sim.barycenter_reference(state.time) if reference is None else reference
-    if sim.backend == "numba":
-        return compiled_kernels().observation_kernel(
-            layout, env, sim.world.obstacles, state, sigma_bd, sigma_dot_bd, nsb_velocity
-        )
+
+
+def build_observations(
+    layout: Layout,
+    env: EnvConfig,
+    state: FleetState,
+    sigma_bd: np.ndarray,
+    sigma_dot_bd: np.ndarray,
+    field: ObstacleField,
+    nsb_velocity: np.ndarray | None = None,
+) -> np.ndarray:
+    """Observations of every vessel, float32, shape (B, n, layout.size).
+
+    Args:
+        layout: from :func:`observation_layout` with the same ``env``.
+        env: env settings (k nearest vessels and obstacles).
+        state: fleet state.
+        sigma_bd, sigma_dot_bd: desired barycenter (m) and its rate (m/s) at ``state.time``, (B, 2).
+        field: the obstacles of the batch.
+        nsb_velocity: the NSB command the residual mode adds to, NED, m/s, (B, n, 2);
+            required exactly when the layout has the ``nsb`` fields.
+    """
+    check_layout(layout, env, nsb_velocity)
     bsz, n = state.eta.shape[:2]
     psi = state.eta[..., 2]
     c, s = np.cos(psi), np.sin(psi)
@@ -239,8 +240,8 @@ def build_observations(
     k_o = env.k_nearest_obstacles
     if k_o:
         near = np.zeros((bsz, n, k_o, 3))
-        if sim.world.obstacles.num_obstacles:
-            points, distance, _ = closest_obstacle_points(sim.world.obstacles, positions)
+        if field.num_obstacles:
+            points, distance, _ = closest_obstacle_points(field, positions)
             order = np.argsort(distance, axis=-1, kind="stable")[..., :k_o]
             m = order.shape[-1]
             rel = np.take_along_axis(points, order[..., None], axis=2) - positions[:, :, None, :]
@@ -254,15 +255,20 @@ def build_observations(
     return _clip_cast(np.concatenate(parts, axis=-1), layout)
 
 
-def build_state(layout: Layout, sim: FleetSimulation, state: FleetState) -> np.ndarray:
-    """Global state vectors (NED, absolute), float32, shape (B, layout.size)."""
+def build_state(
+    layout: Layout, state: FleetState, sigma_bd: np.ndarray, sigma_dot_bd: np.ndarray, current: np.ndarray
+) -> np.ndarray:
+    """Global state vectors (NED, absolute), float32, shape (B, layout.size).
+
+    ``sigma_bd``, ``sigma_dot_bd``: the barycenter reference at ``state.time`` (B, 2);
+    ``current``: the environmental force w of each episode, N, (B, 2).
+    """
     bsz, n = state.eta.shape[:2]
-    sigma_bd, sigma_dot_bd = sim.barycenter_reference(state.time)
     psi = state.eta[..., 2]
     per_vessel = np.concatenate(
         [state.positions, np.cos(psi)[..., None], np.sin(psi)[..., None], state.nu, state.offsets], axis=-1
     ).reshape(bsz, 9 * n)
-    values = np.concatenate([state.time[:, None], sigma_bd, sigma_dot_bd, sim.world.current, per_vessel], axis=-1)
+    values = np.concatenate([state.time[:, None], sigma_bd, sigma_dot_bd, current, per_vessel], axis=-1)
     if values.shape[-1] != layout.size:
         raise ValueError(f"state has {values.shape[-1]} fields, layout has {layout.size}: layout built for another fleet size?")
     return _clip_cast(values, layout)

@@ -48,7 +48,7 @@ from .metrics import (
     update_tally,
     vessel_clearance,
 )
-from .simulation import FleetState, StepRecord, compiled_kernels
+from .state import FleetState, StepRecord
 
 __all__ = ["REWARD_TERMS", "RewardOutput", "score_step", "team_reward"]
 
@@ -136,20 +136,13 @@ def team_reward(config: FleetConfig, state: FleetState, record: StepRecord, sigm
 
 
 def score_step(
-    config: FleetConfig,
-    state: FleetState,
-    record: StepRecord,
-    sigma_bd: np.ndarray,
-    tally: EpisodeTally,
-    backend: str = "numpy",
+    config: FleetConfig, state: FleetState, record: StepRecord, sigma_bd: np.ndarray, tally: EpisodeTally
 ) -> tuple[RewardOutput, EpisodeTally]:
     """:func:`team_reward` of one step and the episode tally after it (:func:`~usv_formation_env.metrics.update_tally`).
 
-    ``backend="numba"`` runs the same elementwise terms compiled
-    (:func:`usv_formation_env.kernels.score_kernel`); the result agrees to round-off.
+    The simulation's backend (:mod:`usv_formation_env.backend`) computes the same with
+    ``backend.score``, compiled for the numba backend.
     """
-    if backend == "numba":
-        return compiled_kernels().score_kernel(config, state, record, sigma_bd, tally)
     out = team_reward(config, state, record, sigma_bd)
     new_tally = update_tally(
         tally, out.vessel_contact, out.obstacle_contact, out.clearance_m, config.guidance.safe_distance, out.control_effort

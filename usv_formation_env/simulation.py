@@ -10,96 +10,29 @@ single episode is the batch of one.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
+from .backend import NumpyBackend, resolve_backend
 from .config import ConfigError, FleetConfig
-from .control import ControllerState, controller_gains, initial_controller_state, maneuvering_control
-from .dynamics import VesselModel, rk4_step
-from .geometry import unit_or_default
-from .guidance.nsb import GuidanceOutput, ObstacleTasks, nsb_velocity
+from .control import ControllerState, initial_controller_state
+from .dynamics import VesselModel
+from .guidance.nsb import GuidanceOutput
 from .guidance.tasks import assign_slots_batched, quintic_path
-from .obstacles import closest_obstacle_points
+from .state import FleetState, StepRecord
 from .world import World
 
-__all__ = ["FleetSimulation", "FleetState", "StepRecord", "compiled_kernels", "episode_seeds", "resolve_backend"]
+__all__ = ["FleetSimulation", "FleetState", "StepRecord", "episode_seeds", "make_backend", "resolve_backend"]
 
 
-_KERNELS = None
+def make_backend(config: FleetConfig) -> NumpyBackend:
+    """The backend that ``config.simulation.backend`` selects; numba is imported only for the compiled one."""
+    if resolve_backend(config.simulation.backend) == "numba":
+        from .kernels import NumbaBackend
 
-
-def compiled_kernels():
-    """The :mod:`usv_formation_env.kernels` module (imports numba on the first call only).
-
-    A module global rather than an import statement in each hot function: re-running an
-    import statement costs about a microsecond per call.
-    """
-    global _KERNELS
-    if _KERNELS is None:
-        from . import kernels
-
-        _KERNELS = kernels
-    return _KERNELS
-
-
-def resolve_backend(backend: str) -> str:
-    """The backend that ``SimulationConfig.backend`` selects on this machine: "numpy" or "numba"."""
-    if backend == "numpy":
-        return "numpy"
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        if backend == "numba":
-            raise ImportError(
-                'SimulationConfig.backend="numba" needs numba: pip install numba (or use backend="numpy")'
-            ) from None
-        return "numpy"
-    return "numba"
-
-
-@dataclass(frozen=True)
-class FleetState:
-    """State of a batch of episodes. Arrays lead with the batch axis B.
-
-    Attributes:
-        time: mission time, s, shape (B,).
-        eta: poses [n, e, psi] (m, m, rad; psi not wrapped), shape (B, n, 3).
-        nu: body velocities [u, v, r] (m/s, m/s, rad/s), shape (B, n, 3).
-        controller: maneuvering-controller states.
-        offsets: assigned formation offsets sigma_f,d from the barycenter, m, (B, n, 2).
-        formation_angle: rotation of the formation template, rad, shape (B,).
-        assignment_time: time of the last slot (re)assignment, s, shape (B,).
-    """
-
-    time: np.ndarray
-    eta: np.ndarray
-    nu: np.ndarray
-    controller: ControllerState
-    offsets: np.ndarray
-    formation_angle: np.ndarray
-    assignment_time: np.ndarray
-
-    @property
-    def positions(self) -> np.ndarray:
-        """Vessel positions (north, east), m, shape (B, n, 2)."""
-        return self.eta[..., :2]
-
-
-@dataclass(frozen=True)
-class StepRecord:
-    """What happened inside one guidance step, sampled at every control step.
-
-    Attributes:
-        tau_mean_square: mean of tau^2 over the step, [N^2, (N m)^2], shape (B, n, 2).
-        min_vessel_distance: smallest centre distance to each other vessel, m,
-            shape (B, n, n) (+inf on the diagonal).
-        min_obstacle_distance: smallest signed distance to each obstacle, m, (B, n, O).
-    """
-
-    tau_mean_square: np.ndarray
-    min_vessel_distance: np.ndarray
-    min_obstacle_distance: np.ndarray
+        return NumbaBackend(config)
+    return NumpyBackend(config)
 
 
 def episode_seeds(seed: int | Sequence[int | None] | None, batch_size: int) -> list[int | None]:
@@ -151,17 +84,9 @@ class FleetSimulation:
         self.model = VesselModel.from_config(config.vessel)
         self.batch_size = self.world.batch_size
         self.n_vessels = config.n_vessels
-        self.backend = resolve_backend(config.simulation.backend)
+        self.backend = make_backend(config)
         self._reference_table: tuple[np.ndarray, ...] | None = None
         self._inverse_guidance_dt = 1.0 / config.simulation.guidance_dt
-        self._coefficients = np.array(self.model.coefficients, dtype=float)
-        self._gains = np.array(controller_gains(config.controller), dtype=float)
-        g = config.guidance
-        self._nsb_params = np.array(
-            [g.safe_distance, g.lambda_b, g.lambda_f, g.lambda_o, g.vessel_priority_factor,
-             g.priority_rule == "literal", g.activation == "set_based", g.projection == "augmented"],
-            dtype=float,
-        )  # fmt: skip
 
     # ----------------------------------------------------------------- reset
     def sample_initial_poses(self, seeds: Sequence[int | None], episodes: Sequence[int] | None = None) -> np.ndarray:
@@ -326,25 +251,7 @@ class FleetSimulation:
     def guidance(self, state: FleetState, reference: tuple[np.ndarray, np.ndarray] | None = None) -> GuidanceOutput:
         """The NSB velocity command for the current state (``reference``: its :meth:`barycenter_reference`, if known)."""
         sigma_bd, sigma_dot_bd = self.barycenter_reference(state.time) if reference is None else reference
-        if self.backend == "numba":
-            return self._guidance_numba(state, sigma_bd, sigma_dot_bd)
-        return nsb_velocity(self.config.guidance, state.positions, state.offsets, sigma_bd, sigma_dot_bd, self.world.obstacles)
-
-    def _guidance_numba(self, state: FleetState, sigma_bd: np.ndarray, sigma_dot_bd: np.ndarray) -> GuidanceOutput:
-        nsb_kernel = compiled_kernels().nsb_kernel
-        obstacles = self.world.obstacles
-        levels = min(self.config.guidance.max_obstacle_tasks, obstacles.num_obstacles + self.n_vessels)
-        out = nsb_kernel(
-            self._nsb_params, levels, np.ascontiguousarray(state.positions), np.ascontiguousarray(state.offsets), sigma_bd, sigma_dot_bd,
-            np.ascontiguousarray(obstacles.segments), np.ascontiguousarray(obstacles.orientation), np.ascontiguousarray(obstacles.valid),
-        )  # fmt: skip
-        velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error = out
-        tasks = ObstacleTasks(
-            active=active, distance=distance, r_hat=r_hat, point=point, is_vessel=is_vessel, source=source, dropped=dropped
-        )
-        return GuidanceOutput(
-            velocity=velocity, barycenter_velocity=v_b, formation_velocity=v_f, obstacle_tasks=tasks, obstacle_error=error
-        )
+        return self.backend.nsb(state, sigma_bd, sigma_dot_bd, self.world.obstacles)
 
     # ------------------------------------------------------------------ step
     def step(self, state: FleetState, velocity_command: np.ndarray) -> tuple[FleetState, StepRecord]:
@@ -362,8 +269,10 @@ class FleetSimulation:
         expected = (self.batch_size, self.n_vessels, 2)
         if command.shape != expected:
             raise ValueError(f"command has shape {command.shape}, expected {expected}")
-        advance = self._advance_numba if self.backend == "numba" else self._advance_numpy
-        new_state, tau_sq, min_ves, min_obs = advance(state, command, thrust)
+        world = self.world
+        eta, nu, ctrl, tau_sq, min_ves, min_obs = self.backend.advance(state, command, thrust, world.current, world.obstacles)
+        time = state.time + self.config.simulation.guidance_dt
+        new_state = replace(state, time=time, eta=eta, nu=nu, controller=ctrl)
         n_ctrl = self.config.simulation.control_steps_per_guidance
         period = self.config.guidance.reassign_period
         if period > 0.0:
@@ -374,53 +283,3 @@ class FleetSimulation:
                 )
         record = StepRecord(tau_mean_square=tau_sq / n_ctrl, min_vessel_distance=min_ves, min_obstacle_distance=min_obs)
         return new_state, record
-
-    def _advance_numba(self, state: FleetState, command: np.ndarray, thrust: bool):
-        advance_kernel = compiled_kernels().advance_kernel
-        sim = self.config.simulation
-        eta, nu = np.array(state.eta, order="C"), np.array(state.nu, order="C")
-        ctrl = state.controller
-        surge, yaw, course = (
-            np.array(x, dtype=float, order="C") for x in (ctrl.surge_integral, ctrl.yaw_integral, ctrl.course_command)
-        )
-        obstacles = self.world.obstacles
-        tau_sq, min_ves, min_obs = advance_kernel(
-            eta, nu, surge, yaw, course, np.ascontiguousarray(command), thrust, self._coefficients, self._gains,
-            np.ascontiguousarray(self.world.current), np.ascontiguousarray(obstacles.segments),
-            np.ascontiguousarray(obstacles.orientation), np.ascontiguousarray(obstacles.valid),
-            sim.control_steps_per_guidance, sim.physics_steps_per_control, sim.dt, sim.control_dt,
-        )  # fmt: skip
-        if not thrust:
-            ctrl = ControllerState(surge_integral=surge, yaw_integral=yaw, course_command=course)
-        new_state = FleetState(
-            time=state.time + sim.guidance_dt, eta=eta, nu=nu, controller=ctrl, offsets=state.offsets,
-            formation_angle=state.formation_angle, assignment_time=state.assignment_time,
-        )  # fmt: skip
-        return new_state, tau_sq, min_ves, min_obs
-
-    def _advance_numpy(self, state: FleetState, command: np.ndarray, thrust: bool):
-        expected = command.shape
-        sim = self.config.simulation
-        eta, nu, ctrl = state.eta, state.nu, state.controller
-        current = self.world.current
-        tau_sq = np.zeros(expected)
-        min_ves = np.full((self.batch_size, self.n_vessels, self.n_vessels), np.inf)
-        min_obs = np.full((self.batch_size, self.n_vessels, self.world.obstacles.num_obstacles), np.inf)
-        n_ctrl = sim.control_steps_per_guidance
-        for _ in range(n_ctrl):
-            if thrust:
-                tau = command
-            else:
-                tau, ctrl = maneuvering_control(self.config.controller, eta, nu, command, ctrl, sim.control_dt)
-            tau_sq += tau * tau
-            for _ in range(sim.physics_steps_per_control):
-                eta, nu = rk4_step(self.model, eta, nu, tau, current, sim.dt)
-            pos = eta[..., :2]
-            _, ves_dist = unit_or_default(pos[:, :, None, :] - pos[:, None, :, :])
-            np.minimum(min_ves, ves_dist, out=min_ves)
-            if min_obs.shape[-1]:
-                np.minimum(min_obs, closest_obstacle_points(self.world.obstacles, pos)[1], out=min_obs)
-        diag = np.eye(self.n_vessels, dtype=bool)
-        min_ves[:, diag] = np.inf
-        new_state = replace(state, time=state.time + sim.guidance_dt, eta=eta, nu=nu, controller=ctrl)
-        return new_state, tau_sq, min_ves, min_obs

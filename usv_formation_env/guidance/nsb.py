@@ -23,6 +23,7 @@ the same velocities from explicit Jacobians; the tests hold the two together.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -31,7 +32,9 @@ from ..geometry import pinv_sym2_entries, select, unit_or_default
 from ..obstacles import ObstacleField, closest_obstacle_points
 
 __all__ = [
+    "GROUP_OFFSET_M",
     "GuidanceOutput",
+    "NsbParameters",
     "ObstacleTasks",
     "barycenter_velocity",
     "formation_velocity",
@@ -39,7 +42,38 @@ __all__ = [
     "select_obstacle_tasks",
 ]
 
-_GROUP_OFFSET = 1.0e9  # m; orders the two groups of the literal 0.3 rule without mixing them
+GROUP_OFFSET_M = 1.0e9
+"""Added to the priority key of the group that comes second under the literal 0.3 rule, m (no distance is that large)."""
+
+
+class NsbParameters(NamedTuple):
+    """The numbers of :class:`~usv_formation_env.config.GuidanceConfig` that one NSB step uses, as floats.
+
+    The compiled backend passes them as one float64 array in this field order and
+    rebuilds the tuple inside its loops; the options are 1.0 (on) or 0.0 (off).
+    """
+
+    safe_distance: float
+    lambda_b: float
+    lambda_f: float
+    lambda_o: float
+    vessel_priority_factor: float
+    literal_rule: float
+    set_based: float
+    augmented: float
+
+    @classmethod
+    def from_config(cls, config: GuidanceConfig) -> NsbParameters:
+        return cls(
+            safe_distance=config.safe_distance,
+            lambda_b=config.lambda_b,
+            lambda_f=config.lambda_f,
+            lambda_o=config.lambda_o,
+            vessel_priority_factor=config.vessel_priority_factor,
+            literal_rule=float(config.priority_rule == "literal"),
+            set_based=float(config.activation == "set_based"),
+            augmented=float(config.projection == "augmented"),
+        )
 
 
 @dataclass(frozen=True)
@@ -90,22 +124,99 @@ class GuidanceOutput:
     obstacle_error: np.ndarray
 
 
+def barycenter_task_velocity(sigma_dot_bd, lambda_b, sigma_bd, barycenter):
+    """Eq. (9), elementwise per coordinate: v_b = sigma_dot_b,d + lambda_b (sigma_b,d - p_b), m/s."""
+    return sigma_dot_bd + lambda_b * (sigma_bd - barycenter)
+
+
+def slot_error(offset, position, barycenter):
+    """Formation task error of one vessel, elementwise per coordinate: sigma_f,d,i - (p_i - p_b), m."""
+    return offset - (position - barycenter)
+
+
+def formation_task_velocity(lambda_f, error, mean_error):
+    """Eq. (12), elementwise per coordinate: v_f,i = lambda_f (e_i - mean_j e_j), e the :func:`slot_error`, m/s.
+
+    J_f = A kron I2 with A = I - 11^T/n removes the fleet mean of the error.
+    """
+    return lambda_f * (error - mean_error)
+
+
 def barycenter_velocity(
     config: GuidanceConfig, positions: np.ndarray, sigma_bd: np.ndarray, sigma_dot_bd: np.ndarray
 ) -> np.ndarray:
     """Eq. (9) in closed form: v_b = sigma_dot_b,d + lambda_b (sigma_b,d - p_b), (B, 2)."""
-    return sigma_dot_bd + config.lambda_b * (sigma_bd - positions.mean(axis=1))
+    return barycenter_task_velocity(sigma_dot_bd, config.lambda_b, sigma_bd, positions.mean(axis=1))
 
 
 def formation_velocity(config: GuidanceConfig, positions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """Eq. (12) in closed form: v_f = lambda_f J_f (sigma_f,d - sigma_f), (B, n, 2)."""
-    error = offsets - (positions - positions.mean(axis=1, keepdims=True))
-    return config.lambda_f * (error - error.mean(axis=1, keepdims=True))
+    error = slot_error(offsets, positions, positions.mean(axis=1, keepdims=True))
+    return formation_task_velocity(config.lambda_f, error, error.mean(axis=1, keepdims=True))
 
 
 def project(p00, p01, p11, x_n, x_e):
     """The symmetric 2x2 matrix [[p00, p01], [p01, p11]] applied to (x_n, x_e), elementwise."""
     return p00 * x_n + p01 * x_e, p01 * x_n + p11 * x_e
+
+
+def candidate_active(distance, r_n, r_e, nominal_n, nominal_e, safe_distance, set_based):
+    """Whether an avoidance candidate is active, elementwise: closer than the safe distance d (m).
+
+    With set-based activation (``set_based`` True) it must also lie ahead of the nominal
+    velocity (m/s), i.e. the nominal velocity points towards it: r_hat . v < 0.
+    """
+    inward = r_n * nominal_n + r_e * nominal_e < 0.0
+    return (distance < safe_distance) & (inward | (not set_based))
+
+
+def vessels_come_first(closest_vessel, closest_obstacle, factor):
+    """The literal 0.3 rule: vessels take priority over obstacles unless the closest vessel lies farther than factor times the closest obstacle."""
+    return closest_vessel > factor * closest_obstacle
+
+
+def priority_key(distance, is_vessel, active, literal, factor, vessels_first):
+    """Sort key of an avoidance candidate, elementwise (smaller = higher priority; inactive = +inf).
+
+    ``literal`` False (the discounted rule): vessels count ``factor`` times their
+    distance. ``literal`` True: the group that :func:`vessels_come_first` puts second
+    is shifted behind the other by :data:`GROUP_OFFSET_M`; each group is ordered by distance.
+    """
+    discounted = select(is_vessel, factor * distance, distance)
+    grouped = distance + select(is_vessel != vessels_first, GROUP_OFFSET_M, 0.0)
+    return select(active, select(literal, grouped, discounted), np.inf)
+
+
+def k_smallest(keys, k):
+    """Indices of the k smallest keys along the last axis, the lower index first among equal keys (a stable sort)."""
+    return np.argsort(keys, kind="mergesort")[..., :k]
+
+
+def task_level(active, distance, r_n, r_e, point_n, point_e, is_vessel, source, own_n, own_e):
+    """One priority level of :class:`ObstacleTasks` from the candidate sorted there, elementwise.
+
+    An inactive level holds distance +inf, r_hat 0, the vessel's own position as point,
+    is_vessel False and source -1. Returns (distance, r_n, r_e, point_n, point_e, is_vessel, source).
+    """
+    return (
+        select(active, distance, np.inf),
+        select(active, r_n, 0.0),
+        select(active, r_e, 0.0),
+        select(active, point_n, own_n),
+        select(active, point_e, own_e),
+        active & is_vessel,
+        select(active, source, -1),
+    )
+
+
+def obstacle_gain(lambda_o, safe_distance, distance, active):
+    """Eq. (13) as a gain, elementwise: lambda_o (d - sigma_o) on an active level (lambda_o d on an inactive one), 1/s * m."""
+    return lambda_o * (safe_distance - select(active, distance, 0.0))
+
+
+def obstacle_task_error(safe_distance, distance, active):
+    """Obstacle-task error d - sigma_o of an active level, 0 of an inactive one, m, elementwise."""
+    return select(active, safe_distance - distance, 0.0)
 
 
 def sequential_level(x_n, x_e, r_n, r_e, gain, active):
@@ -131,6 +242,18 @@ def augmented_level(acc_n, acc_e, p00, p01, p11, r_n, r_e, gain, active):
     keep = active & (g2 > 1e-12)
     inv = select(keep, 1.0 / select(keep, g2, 1.0), 0.0)
     return acc_n, acc_e, p00 - g_n * g_n * inv, p01 - g_n * g_e * inv, p11 - g_e * g_e * inv
+
+
+def augmented_command(acc_n, acc_e, p00, p01, p11, f_n, f_e, v_b_n, v_b_e, c_n, c_e):
+    """The strict-priority command of one vessel, elementwise: acc + N v_b + N v_f - N S^+ sum_j N_j v_f,j.
+
+    ``acc``: the obstacle levels' sum; N (p00, p01, p11): the vessel's null projector
+    below them; f = N v_f; c = S^+ sum_j N_j v_f,j with S = sum_j N_j (the closed form of
+    N_{O,b} = N_O - (J_b N_O)^+ (J_b N_O)).
+    """
+    b_n, b_e = project(p00, p01, p11, v_b_n, v_b_e)
+    cb_n, cb_e = project(p00, p01, p11, c_n, c_e)
+    return acc_n + b_n + f_n - cb_n, acc_e + b_e + f_e - cb_e
 
 
 def select_obstacle_tasks(
@@ -161,34 +284,34 @@ def select_obstacle_tasks(
     is_vessel = np.zeros(distance.shape[-1], dtype=bool)
     is_vessel[num_obs:] = True
 
-    active = distance < config.safe_distance
-    if config.activation == "set_based" and nominal_velocity is not None:
-        inward = np.einsum("bnkc,bnc->bnk", r_hat, nominal_velocity) < 0.0
-        active &= inward
+    set_based = config.activation == "set_based" and nominal_velocity is not None
+    nominal = nominal_velocity[:, :, None, :] if set_based else np.zeros(2)
+    active = candidate_active(
+        distance, r_hat[..., 0], r_hat[..., 1], nominal[..., 0], nominal[..., 1], config.safe_distance, set_based
+    )
+    literal = config.priority_rule == "literal"
+    factor = config.vessel_priority_factor
+    vessels_first = False
+    if literal:
+        closest_vessel = np.where(active & is_vessel, distance, np.inf).min(axis=-1, keepdims=True)
+        closest_obstacle = np.where(active & ~is_vessel, distance, np.inf).min(axis=-1, keepdims=True)
+        vessels_first = vessels_come_first(closest_vessel, closest_obstacle, factor)
+    key = priority_key(distance, is_vessel, active, literal, factor, vessels_first)
 
-    if config.priority_rule == "discounted":
-        key = np.where(is_vessel, config.vessel_priority_factor * distance, distance)
-    else:
-        big = np.inf
-        closest_vessel = np.where(active & is_vessel, distance, big).min(axis=-1, keepdims=True)
-        closest_obstacle = np.where(active & ~is_vessel, distance, big).min(axis=-1, keepdims=True)
-        vessels_first = closest_vessel > config.vessel_priority_factor * closest_obstacle
-        penalty = np.where(vessels_first, ~is_vessel, is_vessel) * _GROUP_OFFSET
-        key = distance + penalty
-    key = np.where(active, key, np.inf)
-
-    k = min(config.max_obstacle_tasks, distance.shape[-1])
-    order = np.argsort(key, axis=-1, kind="stable")[..., :k]
+    order = k_smallest(key, min(config.max_obstacle_tasks, distance.shape[-1]))
     take = lambda arr: np.take_along_axis(arr, order, axis=-1)  # noqa: E731
     sel_active = take(active)
-    on = sel_active[..., None]
+    level = task_level(
+        sel_active, take(distance), take(r_hat[..., 0]), take(r_hat[..., 1]), take(points[..., 0]), take(points[..., 1]),
+        take(np.broadcast_to(is_vessel, distance.shape)), order, positions[:, :, None, 0], positions[:, :, None, 1],
+    )  # fmt: skip
     return ObstacleTasks(
         active=sel_active,
-        distance=np.where(sel_active, take(distance), np.inf),
-        r_hat=np.where(on, np.take_along_axis(r_hat, order[..., None], axis=-2), 0.0),
-        point=np.where(on, np.take_along_axis(points, order[..., None], axis=-2), positions[:, :, None, :]),
-        is_vessel=sel_active & take(np.broadcast_to(is_vessel, distance.shape)),
-        source=np.where(sel_active, order, -1),
+        distance=level[0],
+        r_hat=np.stack(level[1:3], axis=-1),
+        point=np.stack(level[3:5], axis=-1),
+        is_vessel=level[5],
+        source=level[6],
         dropped=active.sum(axis=-1) - sel_active.sum(axis=-1),
     )
 
@@ -215,7 +338,7 @@ def nsb_velocity(
     nominal = v_b[:, None, :] + v_f  # eq. (6) without obstacles: N_b v_f = v_f
     tasks = select_obstacle_tasks(config, positions, field, nominal)
     # Eq. (13): v_o = lambda_o (d - sigma_o) r_hat = gain r_hat on every active level.
-    gain = config.lambda_o * (config.safe_distance - np.where(tasks.active, tasks.distance, 0.0))
+    gain = obstacle_gain(config.lambda_o, config.safe_distance, tasks.distance, tasks.active)
     num_levels = tasks.active.shape[-1]
 
     r_n, r_e = tasks.r_hat[..., 0], tasks.r_hat[..., 1]
@@ -232,14 +355,16 @@ def nsb_velocity(
             acc_n, acc_e, p00, p01, p11 = augmented_level(
                 acc_n, acc_e, p00, p01, p11, r_n[..., level], r_e[..., level], gain[..., level], tasks.active[..., level]
             )
-        # N_{O,b} v_f = N_i v_f,i - N_i S^+ sum_j N_j v_f,j with S = sum_j N_j.
         f_n, f_e = project(p00, p01, p11, v_f[..., 0], v_f[..., 1])
         i00, i01, i11 = pinv_sym2_entries(p00.sum(axis=1), p01.sum(axis=1), p11.sum(axis=1))
         c_n, c_e = project(i00, i01, i11, f_n.sum(axis=1), f_e.sum(axis=1))
-        cb_n, cb_e = project(p00, p01, p11, c_n[:, None], c_e[:, None])
-        b_n, b_e = project(p00, p01, p11, v_b[:, None, 0], v_b[:, None, 1])
-        velocity = np.stack([acc_n + b_n + f_n - cb_n, acc_e + b_e + f_e - cb_e], axis=-1)
-    error = np.where(tasks.active, config.safe_distance - tasks.distance, 0.0).max(axis=-1, initial=0.0)
+        velocity = np.stack(
+            augmented_command(
+                acc_n, acc_e, p00, p01, p11, f_n, f_e, v_b[:, None, 0], v_b[:, None, 1], c_n[:, None], c_e[:, None]
+            ),
+            axis=-1,
+        )
+    error = obstacle_task_error(config.safe_distance, tasks.distance, tasks.active).max(axis=-1, initial=0.0)
     return GuidanceOutput(
         velocity=velocity, barycenter_velocity=v_b, formation_velocity=v_f, obstacle_tasks=tasks, obstacle_error=error
     )
