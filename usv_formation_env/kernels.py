@@ -21,7 +21,6 @@ Importing this module imports numba; the core imports it only when a simulation 
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import sys
 import types
@@ -36,8 +35,6 @@ from . import control, dynamics, geometry, metrics, observation, obstacles, rewa
 from .backend import NumpyBackend
 from .config import ControllerConfig, VesselConfig
 from .guidance import nsb
-from .metrics import EpisodeTally
-from .reward import REWARD_TERMS, RewardOutput
 
 __all__ = ["PARALLEL_MIN_BATCH", "NumbaBackend"]
 
@@ -188,7 +185,14 @@ _obstacle_task_error = _compile(nsb.obstacle_task_error, select=_select)
 # come from the definitions of the tuples.
 NUM_COEFFICIENTS = len(dynamics.VesselModel.from_config(VesselConfig()).coefficients)
 NUM_GAINS = len(control.controller_gains(ControllerConfig()))
-NUM_NSB_PARAMETERS = len(nsb.NsbParameters._fields)
+# Positions of the NsbParameters fields in its array (a namedtuple cannot be built inside a parallel loop).
+_SAFE_DISTANCE, _LAMBDA_B, _LAMBDA_F, _LAMBDA_O, _PRIORITY_FACTOR, _LITERAL_RULE, _SET_BASED, _AUGMENTED = (
+    nsb.NsbParameters._fields.index(name)
+    for name in (
+        "safe_distance", "lambda_b", "lambda_f", "lambda_o", "vessel_priority_factor", "literal_rule", "set_based",
+        "augmented",
+    )
+)  # fmt: skip
 
 
 # Rows of the per-episode work array of _advance_loop (one column per vessel).
@@ -277,11 +281,12 @@ def _nsb_loop(
     positions, offsets, sigma_bd, sigma_dot_bd, segments, orientation, valid, params, num_levels,
     velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error,
 ):  # fmt: skip
-    p = nsb.NsbParameters(*to_fixed_tuple(params, NUM_NSB_PARAMETERS))
-    safe = p.safe_distance
-    literal = p.literal_rule > 0.5
-    set_based = p.set_based > 0.5
-    augmented = p.augmented > 0.5
+    safe = params[_SAFE_DISTANCE]
+    lambda_b, lambda_f, lambda_o = params[_LAMBDA_B], params[_LAMBDA_F], params[_LAMBDA_O]
+    factor = params[_PRIORITY_FACTOR]
+    literal = params[_LITERAL_RULE] > 0.5
+    set_based = params[_SET_BASED] > 0.5
+    augmented = params[_AUGMENTED] > 0.5
     batch, n = positions.shape[0], positions.shape[1]
     num_obs = segments.shape[1]
     num_cand = num_obs + n
@@ -302,8 +307,8 @@ def _nsb_loop(
             mean_e += positions[b, i, 1]
         mean_n /= n
         mean_e /= n
-        v_b[b, 0] = _barycenter_task(sigma_dot_bd[b, 0], p.lambda_b, sigma_bd[b, 0], mean_n)
-        v_b[b, 1] = _barycenter_task(sigma_dot_bd[b, 1], p.lambda_b, sigma_bd[b, 1], mean_e)
+        v_b[b, 0] = _barycenter_task(sigma_dot_bd[b, 0], lambda_b, sigma_bd[b, 0], mean_n)
+        v_b[b, 1] = _barycenter_task(sigma_dot_bd[b, 1], lambda_b, sigma_bd[b, 1], mean_e)
         err_n = 0.0
         err_e = 0.0
         for i in range(n):
@@ -312,8 +317,8 @@ def _nsb_loop(
         err_n /= n
         err_e /= n
         for i in range(n):
-            v_f[b, i, 0] = _formation_task(p.lambda_f, _slot_error(offsets[b, i, 0], positions[b, i, 0], mean_n), err_n)
-            v_f[b, i, 1] = _formation_task(p.lambda_f, _slot_error(offsets[b, i, 1], positions[b, i, 1], mean_e), err_e)
+            v_f[b, i, 0] = _formation_task(lambda_f, _slot_error(offsets[b, i, 0], positions[b, i, 0], mean_n), err_n)
+            v_f[b, i, 1] = _formation_task(lambda_f, _slot_error(offsets[b, i, 1], positions[b, i, 1], mean_e), err_e)
         for i in range(n):
             p_n = positions[b, i, 0]
             p_e = positions[b, i, 1]
@@ -348,9 +353,9 @@ def _nsb_loop(
                         closest_vessel = min(closest_vessel, cand_d[c])
                     else:
                         closest_obstacle = min(closest_obstacle, cand_d[c])
-            vessels_first = _vessels_first(closest_vessel, closest_obstacle, p.vessel_priority_factor)
+            vessels_first = _vessels_first(closest_vessel, closest_obstacle, factor)
             for c in range(num_cand):
-                cand_key[c] = _priority_key(cand_d[c], c >= num_obs, cand_on[c], literal, p.vessel_priority_factor, vessels_first)
+                cand_key[c] = _priority_key(cand_d[c], c >= num_obs, cand_on[c], literal, factor, vessels_first)
             order = _k_smallest(cand_key, num_levels)
             chosen = 0
             worst = 0.0
@@ -374,7 +379,7 @@ def _nsb_loop(
                 x_n, x_e = nom_n, nom_e
                 for level in range(num_levels - 1, -1, -1):
                     on = active[b, i, level]
-                    gain = _obstacle_gain(p.lambda_o, safe, distance[b, i, level], on)
+                    gain = _obstacle_gain(lambda_o, safe, distance[b, i, level], on)
                     x_n, x_e = _sequential(x_n, x_e, r_hat[b, i, level, 0], r_hat[b, i, level, 1], gain, on)
                 velocity[b, i, 0] = x_n
                 velocity[b, i, 1] = x_e
@@ -382,7 +387,7 @@ def _nsb_loop(
                 a_n, a_e, p00, p01, p11 = 0.0, 0.0, 1.0, 0.0, 1.0
                 for level in range(num_levels):
                     on = active[b, i, level]
-                    gain = _obstacle_gain(p.lambda_o, safe, distance[b, i, level], on)
+                    gain = _obstacle_gain(lambda_o, safe, distance[b, i, level], on)
                     a_n, a_e, p00, p01, p11 = _augmented(
                         a_n, a_e, p00, p01, p11, r_hat[b, i, level, 0], r_hat[b, i, level, 1], gain, on
                     )
@@ -507,12 +512,16 @@ _observation_serial, _observation_parallel = _loop_pair(_observation_loop)
 # --------------------------------------------------------------------------- reward and tally
 _effort = _compile(metrics.vessel_effort)
 _shortfall = _compile(metrics.clearance_shortfall)
+_vessels_touch = _compile(metrics.vessels_in_contact)
+_obstacle_touch = _compile(metrics.touches_obstacle)
+_onset = _compile(metrics.contact_onset)
+_tally_step = _compile(metrics.tally_step)
 
 
 def _score_loop(
-    positions, offsets, sigma_bd, tau_ms, min_ves, min_obs, weights, safe, hull,
+    positions, offsets, sigma_bd, tau_ms, min_ves, min_obs, safe, hull,
     prev_vessel, prev_obstacle, collisions, violations, min_clearance, effort_sum,
-    fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort, terms, reward, onsets,
+    fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort,
 ):  # fmt: skip
     batch, n = positions.shape[0], positions.shape[1]
     num_obs = min_obs.shape[2]
@@ -531,68 +540,37 @@ def _score_loop(
         count = 0
         onset = 0
         for i in range(n):
-            e_n = offsets[b, i, 0] - (positions[b, i, 0] - mean_n)
-            e_e = offsets[b, i, 1] - (positions[b, i, 1] - mean_e)
+            e_n = _slot_error(offsets[b, i, 0], positions[b, i, 0], mean_n)
+            e_e = _slot_error(offsets[b, i, 1], positions[b, i, 1], mean_e)
             sq += e_n * e_n + e_e * e_e
             c = np.inf
             for j in range(n):
                 c = min(c, min_ves[b, i, j])
-                touch = j > i and min_ves[b, i, j] < 2.0 * hull
+                touch = j > i and _vessels_touch(min_ves[b, i, j], hull)
                 vessel_contact[b, i, j] = touch
-                if touch:
-                    count += 1
-                    if not prev_vessel[b, i, j]:
-                        onset += 1
+                count += touch
+                onset += _onset(touch, prev_vessel[b, i, j])
             for o in range(num_obs):
                 c = min(c, min_obs[b, i, o])
-                touch = min_obs[b, i, o] < hull
+                touch = _obstacle_touch(min_obs[b, i, o], hull)
                 obstacle_contact[b, i, o] = touch
-                if touch:
-                    count += 1
-                    if not prev_obstacle[b, i, o]:
-                        onset += 1
+                count += touch
+                onset += _onset(touch, prev_obstacle[b, i, o])
             clearance[b, i] = c
             fleet_clearance = min(fleet_clearance, c)
             short += _shortfall(c, safe)
             eff += _effort(tau_ms[b, i, 0], tau_ms[b, i, 1])
         fe[b] = np.sqrt(sq / n)
-        d_n = sigma_bd[b, 0] - mean_n
-        d_e = sigma_bd[b, 1] - mean_e
-        be[b] = np.sqrt(d_n * d_n + d_e * d_e)
+        be[b] = _hypot(sigma_bd[b, 0] - mean_n, sigma_bd[b, 1] - mean_e)
         violation[b] = short / n
         effort[b] = eff / n
         contacts[b] = count
-        onsets[b] = onset
-        terms[0, b] = -weights[0] * fe[b]
-        terms[1, b] = -weights[1] * be[b]
-        terms[2, b] = -weights[2] * violation[b]
-        terms[3, b] = -weights[3] * float(count)
-        terms[4, b] = -weights[4] * effort[b]
-        total = 0.0
-        for k in range(5):
-            total = total + terms[k, b]
-        reward[b] = total
-        collisions[b] += onset
-        if fleet_clearance < safe:
-            violations[b] += 1
-        min_clearance[b] = min(min_clearance[b], fleet_clearance)
-        effort_sum[b] += effort[b]
+        collisions[b], violations[b], min_clearance[b], effort_sum[b] = _tally_step(
+            collisions[b], violations[b], min_clearance[b], effort_sum[b], onset, fleet_clearance, safe, effort[b]
+        )
 
 
 _score_serial, _score_parallel = _loop_pair(_score_loop)
-
-
-@functools.lru_cache(maxsize=64)
-def _reward_weights(weights) -> np.ndarray:
-    return np.array(
-        [
-            weights.formation_error,
-            weights.barycenter_error,
-            weights.clearance_violation,
-            weights.collision,
-            weights.control_effort,
-        ]
-    )
 
 
 def _loop(pair: tuple[Callable, Callable], batch: int) -> Callable:
@@ -687,44 +665,23 @@ class NumbaBackend(NumpyBackend):
         num_obs = record.min_obstacle_distance.shape[2]
         if tally.obstacle_contact.shape[2] != num_obs:
             raise ValueError(f"tally has {tally.obstacle_contact.shape[2]} obstacle slots, the step record {num_obs}")
-        rows = np.empty((10, batch))  # fe, be, violation, effort, reward, then the five terms
-        counts = np.empty((2, batch), dtype=np.int64)  # contacts, onsets
+        rows = np.empty((4, batch))
+        fe, be, violation, effort = rows
+        contacts = np.empty(batch, dtype=np.int64)
         clearance = np.empty((batch, n))
         vessel_contact = np.empty((batch, n, n), dtype=np.bool_)
         obstacle_contact = np.empty((batch, n, num_obs), dtype=np.bool_)
-        collisions = tally.collisions.copy()
-        violations = tally.clearance_violations.copy()
-        min_clearance = tally.min_clearance_m.copy()
-        effort_sum = tally.control_effort_sum.copy()
-        fe, be, violation, effort, reward = rows[0], rows[1], rows[2], rows[3], rows[4]
-        terms = rows[5:]
+        totals = (
+            tally.collisions.copy(), tally.clearance_violations.copy(), tally.min_clearance_m.copy(),
+            tally.control_effort_sum.copy(),
+        )  # fmt: skip
         _loop((_score_serial, _score_parallel), batch)(
             positions, np.ascontiguousarray(state.offsets), np.ascontiguousarray(sigma_bd), record.tau_mean_square,
-            record.min_vessel_distance, record.min_obstacle_distance, _reward_weights(config.reward),
-            config.guidance.safe_distance, config.vessel.hull_radius, tally.vessel_contact, tally.obstacle_contact,
-            collisions, violations, min_clearance, effort_sum,
-            fe, be, clearance, violation, vessel_contact, obstacle_contact, counts[0], effort, terms, reward, counts[1],
+            record.min_vessel_distance, record.min_obstacle_distance, config.guidance.safe_distance,
+            config.vessel.hull_radius, tally.vessel_contact, tally.obstacle_contact, *totals,
+            fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort,
         )  # fmt: skip
-        out = RewardOutput(
-            reward=reward,
-            terms=dict(zip(REWARD_TERMS, terms)),
-            cost=counts[0].astype(float),
-            formation_error_m=fe,
-            barycenter_error_m=be,
-            clearance_m=clearance,
-            clearance_violation=violation,
-            vessel_contact=vessel_contact,
-            obstacle_contact=obstacle_contact,
-            control_effort=effort,
-            contacts=counts[0],
+        out = reward.reward_output(
+            config.reward, fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort
         )
-        new_tally = EpisodeTally(
-            steps=tally.steps + 1,
-            collisions=collisions,
-            clearance_violations=violations,
-            min_clearance_m=min_clearance,
-            control_effort_sum=effort_sum,
-            vessel_contact=vessel_contact,
-            obstacle_contact=obstacle_contact,
-        )
-        return out, new_tally
+        return out, tally.after_step(totals, vessel_contact, obstacle_contact)

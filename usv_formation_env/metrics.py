@@ -27,18 +27,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .guidance.nsb import slot_error
+from .vecmath import hypot
+
 __all__ = [
     "SURGE_FORCE_REF_N",
     "YAW_MOMENT_REF_NM",
     "EpisodeTally",
     "barycenter_error",
     "clearance_shortfall",
+    "contact_onset",
     "contact_pairs",
     "control_effort",
     "formation_error",
+    "tally_step",
+    "touches_obstacle",
     "update_tally",
     "vessel_clearance",
     "vessel_effort",
+    "vessels_in_contact",
 ]
 
 SURGE_FORCE_REF_N = 31.6
@@ -49,13 +56,14 @@ YAW_MOMENT_REF_NM = 10.0
 
 def formation_error(positions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """RMS slot distance, m, (B,). positions, offsets: (B, n, 2)."""
-    error = offsets - (positions - positions.mean(axis=1, keepdims=True))
+    error = slot_error(offsets, positions, positions.mean(axis=1, keepdims=True))
     return np.sqrt(np.mean(np.einsum("bni,bni->bn", error, error), axis=1))
 
 
 def barycenter_error(positions: np.ndarray, sigma_bd: np.ndarray) -> np.ndarray:
     """|sigma_b,d - p_b|, m, (B,). positions (B, n, 2), sigma_bd (B, 2)."""
-    return np.linalg.norm(sigma_bd - positions.mean(axis=1), axis=-1)
+    error = sigma_bd - positions.mean(axis=1)
+    return hypot(error[..., 0], error[..., 1])
 
 
 def contact_pairs(
@@ -64,9 +72,39 @@ def contact_pairs(
     """Contact flags: vessel pairs (B, n, n) (each pair counted once, i < j) and vessel-obstacle (B, n, O)."""
     n = min_vessel_distance.shape[-1]
     upper = np.triu(np.ones((n, n), dtype=bool), k=1)
-    vessel = (min_vessel_distance < 2.0 * hull_radius) & upper
-    obstacle = min_obstacle_distance < hull_radius
-    return vessel, obstacle
+    return vessels_in_contact(min_vessel_distance, hull_radius) & upper, touches_obstacle(min_obstacle_distance, hull_radius)
+
+
+def vessels_in_contact(distance, hull_radius):
+    """Two vessels touch, elementwise: their hull discs overlap (centre distance < 2 hull_radius, m)."""
+    return distance < 2.0 * hull_radius
+
+
+def touches_obstacle(distance, hull_radius):
+    """A vessel touches an obstacle, elementwise: its signed distance (m) is below the hull radius."""
+    return distance < hull_radius
+
+
+def contact_onset(contact, previous):
+    """A contact that begins in this step, elementwise: in contact now and not in the step before."""
+    return np.logical_and(contact, np.logical_not(previous))
+
+
+def tally_step(
+    collisions, clearance_violations, min_clearance, control_effort_sum, onsets, fleet_clearance, safe_distance, effort
+):
+    """The running totals of :class:`EpisodeTally` after one step, elementwise per episode.
+
+    ``onsets``: contact onsets in the step; ``fleet_clearance``: the fleet's smallest
+    clearance in the step, m; ``effort``: the step's :func:`control_effort`. Returns
+    (collisions, clearance_violations, min_clearance_m, control_effort_sum).
+    """
+    return (
+        collisions + onsets,
+        clearance_violations + (fleet_clearance < safe_distance),
+        np.minimum(min_clearance, fleet_clearance),
+        control_effort_sum + effort,
+    )
 
 
 def vessel_effort(tau1_mean_square, tau3_mean_square):
@@ -161,6 +199,21 @@ class EpisodeTally:
         contact[episodes] = False
         return EpisodeTally(**out, obstacle_contact=contact)
 
+    def after_step(
+        self, totals: tuple[np.ndarray, ...], vessel_contact: np.ndarray, obstacle_contact: np.ndarray
+    ) -> EpisodeTally:
+        """The tally one step later: ``totals`` from :func:`tally_step`, the contacts of that step."""
+        collisions, clearance_violations, min_clearance, effort_sum = totals
+        return EpisodeTally(
+            steps=self.steps + 1,
+            collisions=collisions,
+            clearance_violations=clearance_violations,
+            min_clearance_m=min_clearance,
+            control_effort_sum=effort_sum,
+            vessel_contact=vessel_contact,
+            obstacle_contact=obstacle_contact,
+        )
+
     @property
     def mean_control_effort(self) -> np.ndarray:
         """Mean per-step control effort so far, (B,) (0 before the first step)."""
@@ -184,15 +237,17 @@ def update_tally(
         safe_distance: the guidance's safe distance d, m.
         effort: :func:`control_effort` of the step, (B,).
     """
-    vessel_onsets = (vessel_contact & ~tally.vessel_contact).sum(axis=(1, 2))
-    obstacle_onsets = (obstacle_contact & ~tally.obstacle_contact).sum(axis=(1, 2))
-    fleet_clearance = clearance.min(axis=-1)
-    return EpisodeTally(
-        steps=tally.steps + 1,
-        collisions=tally.collisions + vessel_onsets + obstacle_onsets,
-        clearance_violations=tally.clearance_violations + (fleet_clearance < safe_distance),
-        min_clearance_m=np.minimum(tally.min_clearance_m, fleet_clearance),
-        control_effort_sum=tally.control_effort_sum + effort,
-        vessel_contact=vessel_contact,
-        obstacle_contact=obstacle_contact,
+    onsets = contact_onset(vessel_contact, tally.vessel_contact).sum(axis=(1, 2)) + contact_onset(
+        obstacle_contact, tally.obstacle_contact
+    ).sum(axis=(1, 2))
+    totals = tally_step(
+        tally.collisions,
+        tally.clearance_violations,
+        tally.min_clearance_m,
+        tally.control_effort_sum,
+        onsets,
+        clearance.min(axis=-1),
+        safe_distance,
+        effort,
     )
+    return tally.after_step(totals, vessel_contact, obstacle_contact)

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import FleetConfig
+from .config import FleetConfig, RewardConfig
 from .metrics import (
     EpisodeTally,
     barycenter_error,
@@ -50,7 +50,7 @@ from .metrics import (
 )
 from .state import FleetState, StepRecord
 
-__all__ = ["REWARD_TERMS", "RewardOutput", "score_step", "team_reward"]
+__all__ = ["REWARD_TERMS", "RewardOutput", "reward_output", "score_step", "team_reward"]
 
 REWARD_TERMS = ("formation_error", "barycenter_error", "clearance_violation", "collision", "control_effort")
 """Names of the reward terms, in the order they are summed."""
@@ -98,7 +98,6 @@ def team_reward(config: FleetConfig, state: FleetState, record: StepRecord, sigm
         record: what happened during the step.
         sigma_bd: desired barycenter at ``state.time``, m, (B, 2).
     """
-    weights = config.reward
     safe_distance = config.guidance.safe_distance
     fe = formation_error(state.positions, state.offsets)
     be = barycenter_error(state.positions, sigma_bd)
@@ -108,30 +107,50 @@ def team_reward(config: FleetConfig, state: FleetState, record: StepRecord, sigm
         record.min_vessel_distance, record.min_obstacle_distance, config.vessel.hull_radius
     )
     count = vessel_contact.sum(axis=(1, 2)) + obstacle_contact.sum(axis=(1, 2))
-    contacts = count.astype(float)
     effort = control_effort(record.tau_mean_square)
-    terms = {
-        "formation_error": -weights.formation_error * fe,
-        "barycenter_error": -weights.barycenter_error * be,
-        "clearance_violation": -weights.clearance_violation * violation,
-        "collision": -weights.collision * contacts,
-        "control_effort": -weights.control_effort * effort,
+    return reward_output(config.reward, fe, be, clearance, violation, vessel_contact, obstacle_contact, count, effort)
+
+
+def reward_output(
+    weights: RewardConfig,
+    formation_error_m: np.ndarray,
+    barycenter_error_m: np.ndarray,
+    clearance_m: np.ndarray,
+    clearance_violation: np.ndarray,
+    vessel_contact: np.ndarray,
+    obstacle_contact: np.ndarray,
+    contacts: np.ndarray,
+    effort: np.ndarray,
+) -> RewardOutput:
+    """The weighted terms, their sum and the cost from a step's quantities (see :class:`RewardOutput`).
+
+    Each term of :data:`REWARD_TERMS` is weighted by the field of the same name of
+    ``weights`` and the terms are summed in that order.
+    """
+    cost = contacts.astype(float)
+    quantity = {
+        "formation_error": formation_error_m,
+        "barycenter_error": barycenter_error_m,
+        "clearance_violation": clearance_violation,
+        "collision": cost,
+        "control_effort": effort,
     }
-    reward = np.zeros_like(fe)
+    terms = {name: -getattr(weights, name) * quantity[name] for name in REWARD_TERMS}
+    reward = np.zeros_like(formation_error_m)
     for name in REWARD_TERMS:
         reward = reward + terms[name]
     return RewardOutput(
         reward=reward,
         terms=terms,
-        cost=contacts,
-        formation_error_m=fe,
-        barycenter_error_m=be,
-        clearance_m=clearance,
-        clearance_violation=violation,
+        cost=cost,
+        formation_error_m=formation_error_m,
+        barycenter_error_m=barycenter_error_m,
+        clearance_m=clearance_m,
+        clearance_violation=clearance_violation,
         vessel_contact=vessel_contact,
         obstacle_contact=obstacle_contact,
         control_effort=effort,
-        contacts=count,
+        contacts=contacts,
     )
 
 

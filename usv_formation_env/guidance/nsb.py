@@ -49,8 +49,8 @@ GROUP_OFFSET_M = 1.0e9
 class NsbParameters(NamedTuple):
     """The numbers of :class:`~usv_formation_env.config.GuidanceConfig` that one NSB step uses, as floats.
 
-    The compiled backend passes them as one float64 array in this field order and
-    rebuilds the tuple inside its loops; the options are 1.0 (on) or 0.0 (off).
+    The compiled backend passes them as one float64 array in this field order and reads
+    each field at its position in ``_fields``; the options are 1.0 (on) or 0.0 (off).
     """
 
     safe_distance: float
