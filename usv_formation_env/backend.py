@@ -26,11 +26,10 @@ import numpy as np
 from .config import FleetConfig
 from .control import ControllerState, maneuvering_control
 from .dynamics import VesselModel, rk4_step
-from .geometry import unit_or_default
 from .guidance.nsb import GuidanceOutput, nsb_velocity
 from .metrics import EpisodeTally
 from .observation import Layout, build_observations
-from .obstacles import ObstacleField, closest_obstacle_points
+from .obstacles import ObstacleField, closest_distances
 from .reward import RewardOutput, score_step
 from .state import FleetState, StepRecord
 
@@ -90,11 +89,9 @@ class NumpyBackend:
             for _ in range(sim.physics_steps_per_control):
                 eta, nu = rk4_step(self.model, eta, nu, tau, current, sim.dt)
             pos = eta[..., :2]
-            _, ves_dist = unit_or_default(pos[:, :, None, :] - pos[:, None, :, :])
+            ves_dist, obs_dist = closest_distances(field, pos)
             np.minimum(min_ves, ves_dist, out=min_ves)
-            if min_obs.shape[-1]:
-                np.minimum(min_obs, closest_obstacle_points(field, pos)[1], out=min_obs)
-        min_ves[:, np.eye(n, dtype=bool)] = np.inf
+            np.minimum(min_obs, obs_dist, out=min_obs)
         return eta, nu, ctrl, tau_sq, min_ves, min_obs
 
     def nsb(self, state: FleetState, sigma_bd: np.ndarray, sigma_dot_bd: np.ndarray, field: ObstacleField) -> GuidanceOutput:

@@ -70,11 +70,10 @@ import numpy as np
 
 from .actions import action_to_thrust, action_to_velocity, residual_to_velocity, velocity_to_action
 from .config import ConfigError, FleetConfig, config_from_dict
-from .geometry import unit_or_default
 from .guidance.nsb import GuidanceOutput
 from .metrics import EpisodeTally, barycenter_error, formation_error, vessel_clearance
 from .observation import Layout, build_state, observation_layout, state_layout
-from .obstacles import closest_obstacle_points
+from .obstacles import closest_distances
 from .reward import REWARD_TERMS, RewardOutput
 from .scenarios import make_config, world_sampler_for
 from .simulation import FleetSimulation, FleetState, StepRecord
@@ -177,6 +176,13 @@ def batched_env(
     return BatchedFleetEnv(cfg, num_envs=num_envs, world_sampler=sampler, exclude_seeds=exclude_seeds, autoreset=autoreset)
 
 
+def _after_reset(value):
+    """``value``, which exists once the env has been reset (RuntimeError before)."""
+    if value is None:
+        raise RuntimeError("the env has not been reset yet: call reset(seed=...) first")
+    return value
+
+
 class BatchedFleetEnv:
     """B episodes of the ``usv_formation_v0`` task stepped together; build it with :func:`batched_env`.
 
@@ -233,9 +239,7 @@ class BatchedFleetEnv:
     @property
     def fleet_state(self) -> FleetState:
         """The current simulation state (batch B). Privileged: for NSB and analysis."""
-        if self._state is None:
-            raise RuntimeError("the env has not been reset yet: call reset(seed=...) first")
-        return self._state
+        return _after_reset(self._state)
 
     @property
     def last_step_record(self) -> StepRecord | None:
@@ -245,9 +249,7 @@ class BatchedFleetEnv:
     @property
     def tally(self) -> EpisodeTally:
         """Running totals of the current episodes."""
-        if self._tally is None:
-            raise RuntimeError("the env has not been reset yet: call reset(seed=...) first")
-        return self._tally
+        return _after_reset(self._tally)
 
     @property
     def episode_steps(self) -> np.ndarray:
@@ -505,10 +507,7 @@ class BatchedFleetEnv:
     def _initial_metrics(self) -> dict[str, np.ndarray]:
         state = self.fleet_state
         pos = state.positions
-        _, ves = unit_or_default(pos[:, :, None, :] - pos[:, None, :, :])
-        ves = np.where(np.eye(self.n_vessels, dtype=bool), np.inf, ves)
-        obs = closest_obstacle_points(self.simulation.world.obstacles, pos)[1]
-        clearance = vessel_clearance(ves, obs).min(axis=-1)
+        clearance = vessel_clearance(*closest_distances(self.simulation.world.obstacles, pos)).min(axis=-1)
         fe = formation_error(pos, state.offsets)
         be = barycenter_error(pos, self._reference[0])
         zeros = np.zeros(self.num_envs, dtype=np.int64)

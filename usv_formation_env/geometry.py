@@ -11,6 +11,7 @@ import numpy as np
 __all__ = [
     "UNIT_EPS",
     "closest_point_on_segments",
+    "k_smallest",
     "pinv_sym2",
     "pinv_sym2_entries",
     "rotation_2d",
@@ -107,3 +108,12 @@ def pinv_sym2(mat: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
     """Pseudo-inverse of symmetric PSD 2x2 matrices, shape (..., 2, 2); see :func:`pinv_sym2_entries`."""
     i00, i01, i11 = pinv_sym2_entries(mat[..., 0, 0], mat[..., 0, 1], mat[..., 1, 1], rtol)
     return np.stack([np.stack([i00, i01], axis=-1), np.stack([i01, i11], axis=-1)], axis=-2)
+
+
+def k_smallest(keys, k):
+    """Indices of the k smallest keys along the last axis, the lower index first among equal keys (a stable sort).
+
+    The one selection of the nearest candidates: the NSB obstacle tasks and the observed
+    vessels and obstacles, in numpy and (on one vessel's keys) compiled.
+    """
+    return np.argsort(keys, kind="mergesort")[..., :k]

@@ -1,18 +1,42 @@
-"""Compiled inner loop of a guidance step (optional; needs numba).
+"""The step compiled with numba (optional): :class:`NumbaBackend`, four loops over episodes and vessels.
 
-One guidance step holds the command for ``control_steps`` maneuvering-control steps,
-each integrated by ``physics_steps`` RK4 steps, and tracks the closest distances at
-every control step. :meth:`FleetSimulation.step` runs that loop in numpy over the whole
-batch; this module compiles the same loop with numba, per episode, from the *same*
-elementwise functions (:func:`~usv_formation_env.dynamics.vessel_rk4`,
-:func:`~usv_formation_env.control.course_speed_control`,
-:func:`~usv_formation_env.obstacles.segment_offset`): only the loops are written here,
-no physics or control law. Two choices make the loops fast:
+:class:`~usv_formation_env.backend.NumpyBackend` runs the step broadcast over the whole
+batch; this module compiles the same step, per episode and per vessel, from the *same*
+elementwise functions, called with scalars. The loops hold only the iteration, the
+work arrays and the sums over vessels; every formula is the one of its module:
 
-- the trigonometry of those functions is bound to :mod:`usv_formation_env.vecmath`
-  (arithmetic, not C library calls), and each episode's vessels are held column-wise in
-  a small work array, so that the loops over vessels compile to SIMD instructions
-  (``tests/test_vecmath.py`` checks that no libm call is left in the loop);
+- ``_advance_loop`` (one guidance step: ``control_steps`` maneuvering-control steps,
+  each integrated by ``physics_steps`` RK4 steps, and the closest distances at every
+  control step): :func:`~usv_formation_env.dynamics.vessel_rk4`,
+  :func:`~usv_formation_env.control.course_speed_control`,
+  :func:`~usv_formation_env.obstacles.segment_offset`;
+- ``_nsb_loop``: the task velocities, candidate activity, priority key, task levels and
+  compositions of :mod:`usv_formation_env.guidance.nsb`, the candidates of
+  :func:`~usv_formation_env.obstacles.obstacle_candidate` and
+  :func:`~usv_formation_env.obstacles.vessel_candidate`, the selection
+  :func:`~usv_formation_env.geometry.k_smallest`;
+- ``_observation_loop``: :func:`~usv_formation_env.observation.own_fields`,
+  :func:`~usv_formation_env.observation.vessel_fields` and
+  :func:`~usv_formation_env.observation.obstacle_fields`, placed by
+  :func:`~usv_formation_env.observation.observation_offsets`, the nearest ones chosen by
+  the same :func:`~usv_formation_env.geometry.k_smallest` over the same candidates;
+- ``_score_loop``: the contact rule, onset, shortfall, effort and tally step of
+  :mod:`usv_formation_env.metrics`; the weighting of the terms is
+  :func:`~usv_formation_env.reward.reward_output`, run in numpy on the loop's outputs.
+
+Two pieces are written as loops here because numpy writes them as array reductions:
+the closest segment of an obstacle (``_obstacle_offset``, the ``argmin`` of
+:func:`~usv_formation_env.obstacles.closest_obstacle_points`) and the closest approaches
+of a step (tracked as squared distances, the square root taken once). Sums over vessels
+run in vessel order, so the two backends agree to round-off, not bit for bit.
+
+Two choices make the loops fast:
+
+- the trigonometry of the dynamics and the controller is bound to
+  :mod:`usv_formation_env.vecmath` (arithmetic, not C library calls), and each
+  episode's vessels are held column-wise in a small work array, so that the loops over
+  vessels compile to SIMD instructions (``tests/test_vecmath.py`` checks that no libm
+  call is left in the advance loop);
 - batches of at least :data:`PARALLEL_MIN_BATCH` episodes run on all cores (prange).
 
 Importing this module imports numba; the core imports it only when a simulation uses
@@ -145,25 +169,6 @@ def _obstacle_offset(p_n, p_e, segments, orientation, b, o):
     return off_n, off_e, inside
 
 
-@_jit
-def _take_smallest(keys, taken):
-    """Index of the smallest finite key not yet taken, now marked taken; -1 when none is left.
-
-    Called k times, it yields the k smallest keys in order, the lower index first among
-    equal keys (as a stable sort): the selection of the NSB obstacle tasks and of the
-    observed nearest vessels and obstacles.
-    """
-    pick = -1
-    best = np.inf
-    for c in range(keys.shape[0]):
-        if not taken[c] and keys[c] < best:
-            best = keys[c]
-            pick = c
-    if pick >= 0:
-        taken[pick] = True
-    return pick
-
-
 _sequential = _compile(nsb.sequential_level, select=_select)
 _augmented = _compile(nsb.augmented_level, select=_select, project=_project)
 _augmented_command = _compile(nsb.augmented_command, project=_project)
@@ -175,10 +180,43 @@ _formation_task = _compile(nsb.formation_task_velocity)
 _candidate_active = _compile(nsb.candidate_active)
 _vessels_first = _compile(nsb.vessels_come_first)
 _priority_key = _compile(nsb.priority_key, select=_select)
-_k_smallest = _compile(nsb.k_smallest)
+_k_smallest = _compile(geometry.k_smallest)
 _task_level = _compile(nsb.task_level, select=_select)
 _obstacle_gain = _compile(nsb.obstacle_gain, select=_select)
 _obstacle_task_error = _compile(nsb.obstacle_task_error, select=_select)
+_obstacle_candidate = _compile(obstacles.obstacle_candidate, select=_select, unit_entries=_unit)
+_vessel_candidate = _compile(obstacles.vessel_candidate, select=_select, unit_entries=_unit)
+
+# Rows of a candidate work array (one column per obstacle, then per other vessel).
+_CAND_D, _CAND_RN, _CAND_RE, _CAND_PN, _CAND_PE, _CAND_KEY = range(6)
+_CAND_ROWS = 6
+
+
+@_jit
+def _fleet_mean(positions, b):
+    """Barycenter (north, east) of episode b of positions (B, n, >= 2), m: summed in vessel order, divided by n."""
+    n = positions.shape[1]
+    mean_n = 0.0
+    mean_e = 0.0
+    for i in range(n):
+        mean_n += positions[b, i, 0]
+        mean_e += positions[b, i, 1]
+    return mean_n / n, mean_e / n
+
+
+@_jit
+def _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand):
+    """Columns 0..O-1 of the candidate work array ``cand`` for a vessel at p: the obstacles of episode b.
+
+    Each column holds what :func:`~usv_formation_env.obstacles.closest_obstacle_points`
+    gives for that obstacle (:func:`~usv_formation_env.obstacles.obstacle_candidate`).
+    """
+    for o in range(segments.shape[1]):
+        off_n, off_e, inside = _obstacle_offset(p_n, p_e, segments, orientation, b, o)
+        cand[_CAND_RN, o], cand[_CAND_RE, o], cand[_CAND_D, o] = _obstacle_candidate(off_n, off_e, inside, valid[b, o])
+        cand[_CAND_PN, o] = p_n - off_n
+        cand[_CAND_PE, o] = p_e - off_e
+
 
 # Parameter tuples travel as float64 arrays (numba unboxes a tuple of floats about 30 times
 # slower than an array) and become tuples again inside the compiled loops; their lengths
@@ -291,22 +329,11 @@ def _nsb_loop(
     num_obs = segments.shape[1]
     num_cand = num_obs + n
     for b in numba.prange(batch):
-        cand_d = np.empty(num_cand)
-        cand_rn = np.empty(num_cand)
-        cand_re = np.empty(num_cand)
-        cand_pn = np.empty(num_cand)
-        cand_pe = np.empty(num_cand)
+        cand = np.empty((_CAND_ROWS, num_cand))
         cand_on = np.empty(num_cand, dtype=np.bool_)
-        cand_key = np.empty(num_cand)
         null = np.empty((n, 3))
         acc = np.zeros((n, 2))
-        mean_n = 0.0
-        mean_e = 0.0
-        for i in range(n):
-            mean_n += positions[b, i, 0]
-            mean_e += positions[b, i, 1]
-        mean_n /= n
-        mean_e /= n
+        mean_n, mean_e = _fleet_mean(positions, b)
         v_b[b, 0] = _barycenter_task(sigma_dot_bd[b, 0], lambda_b, sigma_bd[b, 0], mean_n)
         v_b[b, 1] = _barycenter_task(sigma_dot_bd[b, 1], lambda_b, sigma_bd[b, 1], mean_e)
         err_n = 0.0
@@ -325,38 +352,30 @@ def _nsb_loop(
             nom_n = v_b[b, 0] + v_f[b, i, 0]
             nom_e = v_b[b, 1] + v_f[b, i, 1]
             # Candidates: the closest point of every obstacle, then every other vessel.
-            for o in range(num_obs):
-                off_n, off_e, inside = _obstacle_offset(p_n, p_e, segments, orientation, b, o)
-                rn, re, norm = _unit(off_n, off_e)
-                cand_pn[o] = p_n - off_n
-                cand_pe[o] = p_e - off_e
-                if inside:
-                    norm, rn, re = -norm, -rn, -re
-                cand_d[o] = norm if valid[b, o] else np.inf
-                cand_rn[o] = rn
-                cand_re[o] = re
+            _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand)
             for j in range(n):
                 c = num_obs + j
-                cand_rn[c], cand_re[c], norm = _unit(p_n - positions[b, j, 0], p_e - positions[b, j, 1])
-                cand_d[c] = np.inf if j == i else norm
-                cand_pn[c] = positions[b, j, 0]
-                cand_pe[c] = positions[b, j, 1]
+                cand[_CAND_RN, c], cand[_CAND_RE, c], cand[_CAND_D, c] = _vessel_candidate(
+                    p_n, p_e, positions[b, j, 0], positions[b, j, 1], j == i
+                )
+                cand[_CAND_PN, c] = positions[b, j, 0]
+                cand[_CAND_PE, c] = positions[b, j, 1]
             closest_vessel = np.inf
             closest_obstacle = np.inf
             count = 0
             for c in range(num_cand):
-                on = _candidate_active(cand_d[c], cand_rn[c], cand_re[c], nom_n, nom_e, safe, set_based)
+                on = _candidate_active(cand[_CAND_D, c], cand[_CAND_RN, c], cand[_CAND_RE, c], nom_n, nom_e, safe, set_based)
                 cand_on[c] = on
                 if on:
                     count += 1
                     if c >= num_obs:
-                        closest_vessel = min(closest_vessel, cand_d[c])
+                        closest_vessel = min(closest_vessel, cand[_CAND_D, c])
                     else:
-                        closest_obstacle = min(closest_obstacle, cand_d[c])
+                        closest_obstacle = min(closest_obstacle, cand[_CAND_D, c])
             vessels_first = _vessels_first(closest_vessel, closest_obstacle, factor)
             for c in range(num_cand):
-                cand_key[c] = _priority_key(cand_d[c], c >= num_obs, cand_on[c], literal, factor, vessels_first)
-            order = _k_smallest(cand_key, num_levels)
+                cand[_CAND_KEY, c] = _priority_key(cand[_CAND_D, c], c >= num_obs, cand_on[c], literal, factor, vessels_first)
+            order = _k_smallest(cand[_CAND_KEY], num_levels)
             chosen = 0
             worst = 0.0
             for level in range(num_levels):
@@ -368,7 +387,7 @@ def _nsb_loop(
                     distance[b, i, level], r_hat[b, i, level, 0], r_hat[b, i, level, 1], point[b, i, level, 0],
                     point[b, i, level, 1], is_vessel[b, i, level], source[b, i, level],
                 ) = _task_level(
-                    on, cand_d[pick], cand_rn[pick], cand_re[pick], cand_pn[pick], cand_pe[pick], pick >= num_obs, pick,
+                    on, cand[_CAND_D, pick], cand[_CAND_RN, pick], cand[_CAND_RE, pick], cand[_CAND_PN, pick], cand[_CAND_PE, pick], pick >= num_obs, pick,
                     p_n, p_e,
                 )  # fmt: skip
                 worst = max(worst, _obstacle_task_error(safe, distance[b, i, level], on))
@@ -424,86 +443,75 @@ _nsb_serial, _nsb_parallel = _loop_pair(_nsb_loop)
 # --------------------------------------------------------------------------- observations
 _heading = _compile(observation.heading_frame)
 _ned_vel = _compile(observation.ned_velocity)
+_own_fields = _compile(observation.own_fields, heading_frame=_heading)
+_vessel_fields = _compile(observation.vessel_fields, heading_frame=_heading, select=_select)
+_obstacle_fields = _compile(observation.obstacle_fields, heading_frame=_heading, select=_select)
+_observed = _compile(observation.observed)
+_VESSEL_WIDTH = observation.VESSEL_FIELDS.width
+_OBSTACLE_WIDTH = observation.OBSTACLE_FIELDS.width
+# Rows of the per-episode vessel work array of _observation_loop (one column per vessel).
+_COS, _SIN, _VEL_N, _VEL_E, _KEY = range(5)
+_VESSEL_ROWS = 5
+
+
+@_jit
+def _put(out, b, i, col, fields, low, high):
+    """Write the values ``fields`` (a tuple) of vessel i of episode b from column ``col`` on, clipped to the bounds, as float32."""
+    for f in range(len(fields)):
+        out[b, i, col + f] = np.float32(min(max(fields[f], low[col + f]), high[col + f]))
 
 
 def _observation_loop(
-    eta, nu, offsets, sigma_bd, sigma_dot_bd, nsb, has_nsb, segments, orientation, valid, k_v, k_o, low, high, out,
+    eta, nu, offsets, sigma_bd, sigma_dot_bd, nsb, has_nsb, segments, orientation, valid, k_v, k_o,
+    vessels_col, obstacles_col, nsb_col, low, high, out,
 ):  # fmt: skip
     batch, n = eta.shape[0], eta.shape[1]
     num_obs = segments.shape[1]
     for b in numba.prange(batch):
-        values = np.zeros(out.shape[2])
-        cos_psi = np.empty(n)
-        sin_psi = np.empty(n)
-        vel_n = np.empty(n)
-        vel_e = np.empty(n)
-        dist = np.empty(n)
-        taken_v = np.zeros(n, dtype=np.bool_)
-        obs_d = np.empty(num_obs)
-        obs_pn = np.empty(num_obs)
-        obs_pe = np.empty(num_obs)
-        taken_o = np.zeros(num_obs, dtype=np.bool_)
-        mean_n = 0.0
-        mean_e = 0.0
+        ves = np.empty((_VESSEL_ROWS, n))
+        cand = np.empty((_CAND_ROWS, num_obs))
+        mean_n, mean_e = _fleet_mean(eta, b)
         for i in range(n):
-            mean_n += eta[b, i, 0]
-            mean_e += eta[b, i, 1]
-            cos_psi[i] = np.cos(eta[b, i, 2])
-            sin_psi[i] = np.sin(eta[b, i, 2])
-            vel_n[i], vel_e[i] = _ned_vel(cos_psi[i], sin_psi[i], nu[b, i, 0], nu[b, i, 1])
-        mean_n /= n
-        mean_e /= n
+            ves[_COS, i] = np.cos(eta[b, i, 2])
+            ves[_SIN, i] = np.sin(eta[b, i, 2])
+            ves[_VEL_N, i], ves[_VEL_E, i] = _ned_vel(ves[_COS, i], ves[_SIN, i], nu[b, i, 0], nu[b, i, 1])
         for i in range(n):
-            c = cos_psi[i]
-            s = sin_psi[i]
+            c = ves[_COS, i]
+            s = ves[_SIN, i]
             p_n = eta[b, i, 0]
             p_e = eta[b, i, 1]
-            values[0] = nu[b, i, 0]
-            values[1] = nu[b, i, 1]
-            values[2] = nu[b, i, 2]
-            values[3] = c
-            values[4] = s
-            values[5], values[6] = _heading(c, s, mean_n + offsets[b, i, 0] - p_n, mean_e + offsets[b, i, 1] - p_e)
-            values[7], values[8] = _heading(c, s, sigma_bd[b, 0] - mean_n, sigma_bd[b, 1] - mean_e)
-            values[9], values[10] = _heading(c, s, sigma_dot_bd[b, 0], sigma_dot_bd[b, 1])
-            col = 11
-            # The k_v nearest other vessels, ties to the lower index (a stable sort).
+            own = _own_fields(
+                nu[b, i, 0], nu[b, i, 1], nu[b, i, 2], c, s, mean_n + offsets[b, i, 0] - p_n,
+                mean_e + offsets[b, i, 1] - p_e, sigma_bd[b, 0] - mean_n, sigma_bd[b, 1] - mean_e,
+                sigma_dot_bd[b, 0], sigma_dot_bd[b, 1],
+            )  # fmt: skip
+            _put(out, b, i, 0, own, low, high)
+            # The k_v nearest other vessels (squared distance as the sort key), as the numpy builder selects them.
             for j in range(n):
                 d_n = eta[b, j, 0] - p_n
                 d_e = eta[b, j, 1] - p_e
-                dist[j] = np.inf if j == i else d_n * d_n + d_e * d_e  # squared: a sort key
-                taken_v[j] = False
-            for _ in range(k_v):
-                pick = _take_smallest(dist, taken_v)  # -1 once the n - 1 others are taken
-                if pick >= 0:
-                    values[col], values[col + 1] = _heading(c, s, eta[b, pick, 0] - p_n, eta[b, pick, 1] - p_e)
-                    values[col + 2], values[col + 3] = _heading(c, s, vel_n[pick] - vel_n[i], vel_e[pick] - vel_e[i])
-                    values[col + 4] = 1.0
-                else:
-                    for f in range(5):
-                        values[col + f] = 0.0
-                col += 5
-            # The k_o nearest obstacles: closest point of each, as closest_obstacle_points finds it.
-            for o in range(num_obs):
-                off_n, off_e, inside = _obstacle_offset(p_n, p_e, segments, orientation, b, o)
-                norm = np.sqrt(off_n * off_n + off_e * off_e)
-                obs_d[o] = (-norm if inside else norm) if valid[b, o] else np.inf
-                obs_pn[o] = p_n - off_n
-                obs_pe[o] = p_e - off_e
-                taken_o[o] = False
-            for _ in range(k_o):
-                pick = _take_smallest(obs_d, taken_o)  # -1 for a missing or invalid (inf) obstacle
-                if pick >= 0:
-                    values[col], values[col + 1] = _heading(c, s, obs_pn[pick] - p_n, obs_pe[pick] - p_e)
-                    values[col + 2] = 1.0
-                else:
-                    for f in range(3):
-                        values[col + f] = 0.0
-                col += 3
+                ves[_KEY, j] = np.inf if j == i else d_n * d_n + d_e * d_e
+            order = _k_smallest(ves[_KEY], k_v)
+            for slot in range(k_v):
+                taken = slot < order.shape[0]
+                pick = order[slot] if taken else i
+                near = _vessel_fields(
+                    c, s, eta[b, pick, 0] - p_n, eta[b, pick, 1] - p_e, ves[_VEL_N, pick] - ves[_VEL_N, i],
+                    ves[_VEL_E, pick] - ves[_VEL_E, i], taken and _observed(ves[_KEY, pick]),
+                )  # fmt: skip
+                _put(out, b, i, vessels_col + slot * _VESSEL_WIDTH, near, low, high)
+            # The k_o nearest obstacles by signed distance, from the candidates of the NSB loop.
+            _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand)
+            order = _k_smallest(cand[_CAND_D], k_o)
+            for slot in range(k_o):
+                taken = slot < order.shape[0]
+                pick = order[slot] if taken else 0
+                rel_n = cand[_CAND_PN, pick] - p_n if taken else 0.0
+                rel_e = cand[_CAND_PE, pick] - p_e if taken else 0.0
+                near = _obstacle_fields(c, s, rel_n, rel_e, taken and _observed(cand[_CAND_D, pick]))
+                _put(out, b, i, obstacles_col + slot * _OBSTACLE_WIDTH, near, low, high)
             if has_nsb:
-                values[col], values[col + 1] = _heading(c, s, nsb[b, i, 0], nsb[b, i, 1])
-            for f in range(out.shape[2]):
-                out[b, i, f] = np.float32(min(max(values[f], low[f]), high[f]))
+                _put(out, b, i, nsb_col, _heading(c, s, nsb[b, i, 0], nsb[b, i, 1]), low, high)
 
 
 _observation_serial, _observation_parallel = _loop_pair(_observation_loop)
@@ -526,13 +534,7 @@ def _score_loop(
     batch, n = positions.shape[0], positions.shape[1]
     num_obs = min_obs.shape[2]
     for b in numba.prange(batch):
-        mean_n = 0.0
-        mean_e = 0.0
-        for i in range(n):
-            mean_n += positions[b, i, 0]
-            mean_e += positions[b, i, 1]
-        mean_n /= n
-        mean_e /= n
+        mean_n, mean_e = _fleet_mean(positions, b)
         sq = 0.0
         short = 0.0
         eff = 0.0
@@ -644,7 +646,7 @@ class NumbaBackend(NumpyBackend):
 
     def observations(self, layout, state, sigma_bd, sigma_dot_bd, field, nsb_velocity):
         env = self.config.env
-        observation.check_layout(layout, env, nsb_velocity)
+        cols = observation.check_layout(layout, env, nsb_velocity)
         eta = state.eta
         batch, n = eta.shape[:2]
         out = np.empty((batch, n, layout.size), dtype=np.float32)
@@ -654,7 +656,7 @@ class NumbaBackend(NumpyBackend):
             np.ascontiguousarray(eta), np.ascontiguousarray(state.nu), np.ascontiguousarray(state.offsets),
             np.ascontiguousarray(sigma_bd), np.ascontiguousarray(sigma_dot_bd), nsb_command, has_nsb,
             field.segments, field.orientation, field.valid, env.k_nearest_vessels, env.k_nearest_obstacles,
-            layout.low, layout.high, out,
+            cols.vessels, cols.obstacles, cols.nsb, layout.low, layout.high, out,
         )  # fmt: skip
         return out
 

@@ -6,35 +6,57 @@ builds; the tables of the fields, units and bounds are in the docstring of
 frame: x forward along the hull, y to starboard (the body axes of Fossen, rotated from
 NED by R(psi)^T). Every field is clipped to its bound, a sensor range: a value at the
 bound means "at least this much". Everything is computed in float64 and cast to
-float32 at the end, the only place where the precision drops. With the compiled backend
-(``SimulationConfig.backend``) :func:`build_observations` runs the same elementwise
-functions (:func:`heading_frame`, :func:`ned_velocity`,
-:func:`~usv_formation_env.obstacles.segment_offset`) compiled per vessel
-(:func:`usv_formation_env.kernels.observation_kernel`); the two agree to round-off.
+float32 at the end, the only place where the precision drops.
+
+The layout is defined once, as field groups (:data:`OWN_FIELDS`, :data:`VESSEL_FIELDS`
+per observed vessel, :data:`OBSTACLE_FIELDS` per observed obstacle, :data:`NSB_FIELDS`
+in the residual mode): :func:`observation_layout` names and bounds them,
+:func:`observation_offsets` places them, and the values of each group come from one
+elementwise function (:func:`own_fields`, :func:`vessel_fields`, :func:`obstacle_fields`).
+:func:`build_observations` runs those functions broadcast over the batch; the compiled
+backend (:class:`usv_formation_env.kernels.NumbaBackend`) runs them per vessel, with the
+same offsets and the same nearest-k selection
+(:func:`~usv_formation_env.geometry.k_smallest`); the two agree to round-off.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .config import EnvConfig, FleetConfig
+from .geometry import k_smallest, select
 from .obstacles import ObstacleField, closest_obstacle_points
 from .state import FleetState
 
 __all__ = [
+    "NSB_FIELDS",
+    "OBSTACLE_FIELDS",
+    "OWN_FIELDS",
     "POSITION_BOUND_M",
     "SPEED_BOUND_M_S",
+    "STATE_FIELDS",
     "STATE_POSITION_BOUND_M",
+    "STATE_VESSEL_FIELDS",
+    "VESSEL_FIELDS",
     "YAW_RATE_BOUND_RAD_S",
+    "FieldGroup",
     "Layout",
+    "ObservationOffsets",
     "build_observations",
     "build_state",
+    "check_layout",
     "heading_frame",
     "ned_velocity",
     "observation_layout",
+    "observation_offsets",
+    "observed",
+    "obstacle_fields",
+    "own_fields",
     "state_layout",
+    "vessel_fields",
 ]
 
 POSITION_BOUND_M = 1000.0
@@ -74,12 +96,104 @@ class Layout:
             raise ValueError(f"unknown field {name!r}; fields: {list(self.names)}") from None
 
 
-def _layout(fields: list[tuple[str, float, float]]) -> Layout:
+@dataclass(frozen=True, kw_only=True)
+class FieldGroup:
+    """A run of fields that stands once, or once per observed neighbour or obstacle.
+
+    Attributes:
+        prefix: put before each field name; ``{j}`` becomes the index of the repeat.
+        fields: (name, bound) of each field, in order; the bound is a key of the
+            bounds that :func:`observation_layout` and :func:`state_layout` give.
+    """
+
+    prefix: str
+    fields: tuple[tuple[str, str], ...]
+
+    @property
+    def width(self) -> int:
+        return len(self.fields)
+
+
+OWN_FIELDS = FieldGroup(
+    prefix="",
+    fields=(
+        ("u", "speed"), ("v", "speed"), ("r", "yaw_rate"), ("cos_psi", "unit"), ("sin_psi", "unit"),
+        ("slot_x", "position"), ("slot_y", "position"), ("barycenter_error_x", "position"),
+        ("barycenter_error_y", "position"), ("barycenter_rate_x", "speed"), ("barycenter_rate_y", "speed"),
+    ),
+)  # fmt: skip
+"""The vessel's own fields, values from :func:`own_fields`."""
+VESSEL_FIELDS = FieldGroup(
+    prefix="vessel{j}_",
+    fields=(("x", "position"), ("y", "position"), ("vx", "relative_speed"), ("vy", "relative_speed"), ("present", "flag")),
+)
+"""One observed vessel, the j-th nearest; values from :func:`vessel_fields`."""
+OBSTACLE_FIELDS = FieldGroup(prefix="obstacle{j}_", fields=(("x", "position"), ("y", "position"), ("present", "flag")))
+"""One observed obstacle, the j-th nearest; values from :func:`obstacle_fields`."""
+NSB_FIELDS = FieldGroup(prefix="nsb_", fields=(("x", "command"), ("y", "command")))
+"""The NSB command of the residual action mode in the heading frame (:func:`heading_frame`)."""
+STATE_FIELDS = FieldGroup(
+    prefix="",
+    fields=(
+        ("time", "time"), ("sigma_bd_n", "position"), ("sigma_bd_e", "position"), ("sigma_dot_bd_n", "speed"),
+        ("sigma_dot_bd_e", "speed"), ("current_n", "force"), ("current_e", "force"),
+    ),
+)  # fmt: skip
+"""The fields of the global state that stand once."""
+STATE_VESSEL_FIELDS = FieldGroup(
+    prefix="vessel{j}_",
+    fields=(
+        ("n", "position"), ("e", "position"), ("cos_psi", "unit"), ("sin_psi", "unit"), ("u", "speed"),
+        ("v", "speed"), ("r", "yaw_rate"), ("slot_n", "position"), ("slot_e", "position"),
+    ),
+)  # fmt: skip
+"""The fields of the global state per vessel."""
+
+
+class ObservationOffsets(NamedTuple):
+    """First column of each field group in an observation, and its size (from :data:`OWN_FIELDS` on).
+
+    The numpy builder and the compiled loop both place the groups by these offsets.
+    """
+
+    vessels: int
+    obstacles: int
+    nsb: int
+    size: int
+
+
+def _observation_groups(env: EnvConfig, include_nsb: bool) -> tuple[tuple[FieldGroup, int], ...]:
+    """The field groups of an observation, in order, with their repeat counts."""
+    return (
+        (OWN_FIELDS, 1),
+        (VESSEL_FIELDS, env.k_nearest_vessels),
+        (OBSTACLE_FIELDS, env.k_nearest_obstacles),
+        (NSB_FIELDS, int(include_nsb)),
+    )
+
+
+def observation_offsets(env: EnvConfig, include_nsb: bool) -> ObservationOffsets:
+    """Where each group of :func:`observation_layout` starts, and the observation size."""
+    starts = np.cumsum([0] + [group.width * count for group, count in _observation_groups(env, include_nsb)])
+    return ObservationOffsets(*(int(x) for x in starts[1:]))
+
+
+def _layout(groups: tuple[tuple[FieldGroup, int], ...], bounds: dict[str, tuple[float, float]]) -> Layout:
+    fields = [
+        (group.prefix.format(j=j) + name, *bounds[bound])
+        for group, count in groups
+        for j in range(count)
+        for name, bound in group.fields
+    ]
     return Layout(
         names=tuple(f[0] for f in fields),
         low=np.array([f[1] for f in fields], dtype=float),
         high=np.array([f[2] for f in fields], dtype=float),
     )
+
+
+def _symmetric(**bounds: float) -> dict[str, tuple[float, float]]:
+    return {key: (-bound, bound) for key, bound in bounds.items()}
 
 
 def observation_layout(env: EnvConfig, include_nsb: bool) -> Layout:
@@ -88,63 +202,25 @@ def observation_layout(env: EnvConfig, include_nsb: bool) -> Layout:
     ``include_nsb`` adds the NSB command (the residual action mode); its bound is the
     largest decoded velocity action, sqrt(2) ``env.velocity_scale`` in the heading frame.
     """
-    p, s, r = POSITION_BOUND_M, SPEED_BOUND_M_S, YAW_RATE_BOUND_RAD_S
-    fields = [
-        ("u", -s, s),
-        ("v", -s, s),
-        ("r", -r, r),
-        ("cos_psi", -1.0, 1.0),
-        ("sin_psi", -1.0, 1.0),
-        ("slot_x", -p, p),
-        ("slot_y", -p, p),
-        ("barycenter_error_x", -p, p),
-        ("barycenter_error_y", -p, p),
-        ("barycenter_rate_x", -s, s),
-        ("barycenter_rate_y", -s, s),
-    ]
-    for j in range(env.k_nearest_vessels):
-        fields += [
-            (f"vessel{j}_x", -p, p),
-            (f"vessel{j}_y", -p, p),
-            (f"vessel{j}_vx", -2 * s, 2 * s),
-            (f"vessel{j}_vy", -2 * s, 2 * s),
-            (f"vessel{j}_present", 0.0, 1.0),
-        ]
-    for j in range(env.k_nearest_obstacles):
-        fields += [(f"obstacle{j}_x", -p, p), (f"obstacle{j}_y", -p, p), (f"obstacle{j}_present", 0.0, 1.0)]
-    if include_nsb:
-        bound = float(np.sqrt(2.0) * env.velocity_scale)
-        fields += [("nsb_x", -bound, bound), ("nsb_y", -bound, bound)]
-    return _layout(fields)
+    bounds = _symmetric(
+        position=POSITION_BOUND_M,
+        speed=SPEED_BOUND_M_S,
+        yaw_rate=YAW_RATE_BOUND_RAD_S,
+        unit=1.0,
+        relative_speed=2 * SPEED_BOUND_M_S,
+        command=float(np.sqrt(2.0) * env.velocity_scale),
+    )
+    return _layout(_observation_groups(env, include_nsb), {**bounds, "flag": (0.0, 1.0)})
 
 
 def state_layout(config: FleetConfig) -> Layout:
     """Fields of the global state vector of a fleet of ``config.n_vessels``."""
-    p, s, r, w = STATE_POSITION_BOUND_M, SPEED_BOUND_M_S, YAW_RATE_BOUND_RAD_S, CURRENT_BOUND_N
     sim = config.simulation
-    end = sim.guidance_steps * sim.guidance_dt
-    fields = [
-        ("time", 0.0, float(end)),
-        ("sigma_bd_n", -p, p),
-        ("sigma_bd_e", -p, p),
-        ("sigma_dot_bd_n", -s, s),
-        ("sigma_dot_bd_e", -s, s),
-        ("current_n", -w, w),
-        ("current_e", -w, w),
-    ]
-    for i in range(config.n_vessels):
-        fields += [
-            (f"vessel{i}_n", -p, p),
-            (f"vessel{i}_e", -p, p),
-            (f"vessel{i}_cos_psi", -1.0, 1.0),
-            (f"vessel{i}_sin_psi", -1.0, 1.0),
-            (f"vessel{i}_u", -s, s),
-            (f"vessel{i}_v", -s, s),
-            (f"vessel{i}_r", -r, r),
-            (f"vessel{i}_slot_n", -p, p),
-            (f"vessel{i}_slot_e", -p, p),
-        ]
-    return _layout(fields)
+    bounds = _symmetric(
+        position=STATE_POSITION_BOUND_M, speed=SPEED_BOUND_M_S, yaw_rate=YAW_RATE_BOUND_RAD_S, unit=1.0, force=CURRENT_BOUND_N
+    )
+    bounds["time"] = (0.0, float(sim.guidance_steps * sim.guidance_dt))
+    return _layout(((STATE_FIELDS, 1), (STATE_VESSEL_FIELDS, config.n_vessels)), bounds)
 
 
 def heading_frame(cos_psi, sin_psi, x_n, x_e):
@@ -161,29 +237,64 @@ def ned_velocity(cos_psi, sin_psi, u, v):
     return cos_psi * u - sin_psi * v, sin_psi * u + cos_psi * v
 
 
-def _to_heading_frame(vec: np.ndarray, cos_psi: np.ndarray, sin_psi: np.ndarray) -> np.ndarray:
-    """R(psi)^T vec for NED vectors (..., 2), with cos/sin broadcast against vec[..., 0]."""
-    return np.stack(heading_frame(cos_psi, sin_psi, vec[..., 0], vec[..., 1]), axis=-1)
+def own_fields(u, v, r, cos_psi, sin_psi, slot_n, slot_e, error_n, error_e, rate_n, rate_e):
+    """The values of :data:`OWN_FIELDS`, elementwise, in their order.
+
+    ``u, v, r``: body velocities (m/s, rad/s); ``slot``: the vessel's slot minus its
+    position, NED, m; ``error``: sigma_b,d minus the barycenter, NED, m; ``rate``:
+    sigma_dot_b,d, NED, m/s. The NED vectors come out in the heading frame.
+    """
+    slot_x, slot_y = heading_frame(cos_psi, sin_psi, slot_n, slot_e)
+    error_x, error_y = heading_frame(cos_psi, sin_psi, error_n, error_e)
+    rate_x, rate_y = heading_frame(cos_psi, sin_psi, rate_n, rate_e)
+    return u, v, r, cos_psi, sin_psi, slot_x, slot_y, error_x, error_y, rate_x, rate_y
 
 
-def _ned_velocity(state: FleetState) -> np.ndarray:
-    """Velocity over ground R(psi) [u, v] of every vessel, m/s, (B, n, 2)."""
-    psi = state.eta[..., 2]
-    return np.stack(ned_velocity(np.cos(psi), np.sin(psi), state.nu[..., 0], state.nu[..., 1]), axis=-1)
+def observed(key):
+    """Whether a selected neighbour or obstacle is observed, elementwise: its sort key is finite.
+
+    The vessel itself and padding obstacle slots have key +inf; a slot beyond them reads
+    as absent (all its fields 0).
+    """
+    return key < np.inf
+
+
+def vessel_fields(cos_psi, sin_psi, rel_n, rel_e, rel_vel_n, rel_vel_e, present):
+    """The values of :data:`VESSEL_FIELDS`, elementwise: position and velocity over ground relative to the vessel, heading frame (m, m/s); 0 where not ``present``."""
+    x, y = heading_frame(cos_psi, sin_psi, rel_n, rel_e)
+    vx, vy = heading_frame(cos_psi, sin_psi, rel_vel_n, rel_vel_e)
+    return (
+        select(present, x, 0.0),
+        select(present, y, 0.0),
+        select(present, vx, 0.0),
+        select(present, vy, 0.0),
+        select(present, 1.0, 0.0),
+    )
+
+
+def obstacle_fields(cos_psi, sin_psi, rel_n, rel_e, present):
+    """The values of :data:`OBSTACLE_FIELDS`, elementwise: the closest obstacle point relative to the vessel, heading frame, m; 0 where not ``present``."""
+    x, y = heading_frame(cos_psi, sin_psi, rel_n, rel_e)
+    return select(present, x, 0.0), select(present, y, 0.0), select(present, 1.0, 0.0)
+
+
+def _stacked(values: tuple[np.ndarray, ...]) -> np.ndarray:
+    return np.stack(np.broadcast_arrays(*values), axis=-1)
 
 
 def _clip_cast(values: np.ndarray, layout: Layout) -> np.ndarray:
     return np.clip(values, layout.low, layout.high).astype(np.float32)
 
 
-def check_layout(layout: Layout, env: EnvConfig, nsb_velocity: np.ndarray | None) -> None:
-    """Raise ValueError unless ``layout`` is :func:`observation_layout` of ``env`` with the NSB fields iff ``nsb_velocity``."""
+def check_layout(layout: Layout, env: EnvConfig, nsb_velocity: np.ndarray | None) -> ObservationOffsets:
+    """The :func:`observation_offsets` of ``layout``; ValueError unless it is :func:`observation_layout` of ``env`` with the NSB fields iff ``nsb_velocity``."""
     has_nsb = "nsb_x" in layout.names
     if has_nsb != (nsb_velocity is not None):
         raise ValueError("nsb_velocity must be given exactly when the layout includes the NSB command (residual mode)")
-    expected = 11 + 5 * env.k_nearest_vessels + 3 * env.k_nearest_obstacles + 2 * has_nsb
-    if expected != layout.size:
-        raise ValueError(f"observation has {expected} fields, layout has {layout.size}: layout built for other env settings?")
+    offsets = observation_offsets(env, has_nsb)
+    if offsets.size != layout.size:
+        raise ValueError(f"observation has {offsets.size} fields, layout has {layout.size}: layout built for other env settings?")
+    return offsets
 
 
 def build_observations(
@@ -206,53 +317,50 @@ def build_observations(
         nsb_velocity: the NSB command the residual mode adds to, NED, m/s, (B, n, 2);
             required exactly when the layout has the ``nsb`` fields.
     """
-    check_layout(layout, env, nsb_velocity)
+    cols = check_layout(layout, env, nsb_velocity)
     bsz, n = state.eta.shape[:2]
     psi = state.eta[..., 2]
     c, s = np.cos(psi), np.sin(psi)
-    positions = state.positions
+    positions, nu = state.positions, state.nu
     barycenter = positions.mean(axis=1)
     slot = barycenter[:, None, :] + state.offsets - positions
-    parts = [
-        state.nu,
-        c[..., None],
-        s[..., None],
-        _to_heading_frame(slot, c, s),
-        _to_heading_frame(np.broadcast_to((sigma_bd - barycenter)[:, None, :], (bsz, n, 2)), c, s),
-        _to_heading_frame(np.broadcast_to(sigma_dot_bd[:, None, :], (bsz, n, 2)), c, s),
-    ]
+    error = (sigma_bd - barycenter)[:, None, :]
+    rate = sigma_dot_bd[:, None, :]
+    values = np.zeros((bsz, n, cols.size))
+    own = own_fields(
+        nu[..., 0], nu[..., 1], nu[..., 2], c, s, slot[..., 0], slot[..., 1], error[..., 0], error[..., 1],
+        rate[..., 0], rate[..., 1],
+    )  # fmt: skip
+    values[..., : cols.vessels] = _stacked(own)
+    cc, ss = c[..., None], s[..., None]
 
     k_v = env.k_nearest_vessels
     if k_v:
         rel = positions[:, None, :, :] - positions[:, :, None, :]  # [b, i, j] = p_j - p_i
         dist = np.where(np.eye(n, dtype=bool), np.inf, rel[..., 0] ** 2 + rel[..., 1] ** 2)  # squared: a sort key
-        order = np.argsort(dist, axis=-1, kind="stable")[..., : min(k_v, n - 1)]
-        velocity = _ned_velocity(state)
+        order = k_smallest(dist, k_v)
+        velocity = np.stack(ned_velocity(c, s, nu[..., 0], nu[..., 1]), axis=-1)
         rel_vel = velocity[:, None, :, :] - velocity[:, :, None, :]
-        near = np.zeros((bsz, n, k_v, 5))
+        rel = np.take_along_axis(rel, order[..., None], axis=2)
+        rel_vel = np.take_along_axis(rel_vel, order[..., None], axis=2)
+        present = observed(np.take_along_axis(dist, order, axis=-1))
+        near = vessel_fields(cc, ss, rel[..., 0], rel[..., 1], rel_vel[..., 0], rel_vel[..., 1], present)
         m = order.shape[-1]
-        cc, ss = c[..., None], s[..., None]
-        near[:, :, :m, 0:2] = _to_heading_frame(np.take_along_axis(rel, order[..., None], axis=2), cc, ss)
-        near[:, :, :m, 2:4] = _to_heading_frame(np.take_along_axis(rel_vel, order[..., None], axis=2), cc, ss)
-        near[:, :, :m, 4] = 1.0
-        parts.append(near.reshape(bsz, n, 5 * k_v))
+        values[..., cols.vessels : cols.vessels + m * VESSEL_FIELDS.width] = _stacked(near).reshape(bsz, n, -1)
 
     k_o = env.k_nearest_obstacles
-    if k_o:
-        near = np.zeros((bsz, n, k_o, 3))
-        if field.num_obstacles:
-            points, distance, _ = closest_obstacle_points(field, positions)
-            order = np.argsort(distance, axis=-1, kind="stable")[..., :k_o]
-            m = order.shape[-1]
-            rel = np.take_along_axis(points, order[..., None], axis=2) - positions[:, :, None, :]
-            near[:, :, :m, 0:2] = _to_heading_frame(rel, c[..., None], s[..., None])
-            near[:, :, :m, 2] = np.isfinite(np.take_along_axis(distance, order, axis=-1))
-            near[..., 0:2] = np.where(near[..., 2:3] > 0.0, near[..., 0:2], 0.0)
-        parts.append(near.reshape(bsz, n, 3 * k_o))
+    if k_o and field.num_obstacles:
+        points, distance, _ = closest_obstacle_points(field, positions)
+        order = k_smallest(distance, k_o)
+        rel = np.take_along_axis(points, order[..., None], axis=2) - positions[:, :, None, :]
+        present = observed(np.take_along_axis(distance, order, axis=-1))
+        near = obstacle_fields(cc, ss, rel[..., 0], rel[..., 1], present)
+        m = order.shape[-1]
+        values[..., cols.obstacles : cols.obstacles + m * OBSTACLE_FIELDS.width] = _stacked(near).reshape(bsz, n, -1)
 
     if nsb_velocity is not None:
-        parts.append(_to_heading_frame(nsb_velocity, c, s))
-    return _clip_cast(np.concatenate(parts, axis=-1), layout)
+        values[..., cols.nsb :] = _stacked(heading_frame(c, s, nsb_velocity[..., 0], nsb_velocity[..., 1]))
+    return _clip_cast(values, layout)
 
 
 def build_state(

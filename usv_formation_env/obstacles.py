@@ -15,9 +15,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import Obstacle, PolygonObstacle
-from .geometry import select, unit_or_default
+from .geometry import select, unit_entries
 
-__all__ = ["ObstacleField", "closest_obstacle_points", "obstacle_field", "stack_fields"]
+__all__ = [
+    "ObstacleField",
+    "closest_distances",
+    "closest_obstacle_points",
+    "obstacle_candidate",
+    "obstacle_field",
+    "stack_fields",
+    "vessel_candidate",
+    "vessel_candidates",
+]
 
 
 @dataclass(frozen=True)
@@ -129,13 +138,55 @@ def closest_obstacle_points(field: ObstacleField, positions: np.ndarray) -> tupl
     d_n, d_e, cross = segment_offset(p[..., 0], p[..., 1], seg[..., 0, 0], seg[..., 0, 1], seg[..., 1, 0], seg[..., 1, 1])
     d2 = d_n * d_n + d_e * d_e  # (B, n, O, K)
     best = np.argmin(d2, axis=-1)[..., None] if d2.shape[-1] else np.zeros((*d2.shape[:-1], 1), dtype=int)
-    offset = np.stack([np.take_along_axis(d_n, best, axis=-1)[..., 0], np.take_along_axis(d_e, best, axis=-1)[..., 0]], axis=-1)
-    points = positions[:, :, None, :] - offset
-    r_hat, distance = unit_or_default(offset)
+    off_n = np.take_along_axis(d_n, best, axis=-1)[..., 0]
+    off_e = np.take_along_axis(d_e, best, axis=-1)[..., 0]
+    points = np.stack([positions[..., None, 0] - off_n, positions[..., None, 1] - off_e], axis=-1)
     # Inside a convex polygon: every edge sees the point on its inner side.
     orient = field.orientation[:, None, :]
     inside = (orient != 0.0) & np.all(cross * orient[..., None] > 0.0, axis=-1)
-    distance = np.where(inside, -distance, distance)
-    r_hat = np.where(inside[..., None], -r_hat, r_hat)
-    distance = np.where(field.valid[:, None, :], distance, np.inf)
-    return points, distance, r_hat
+    r_n, r_e, distance = obstacle_candidate(off_n, off_e, inside, field.valid[:, None, :])
+    return points, distance, np.stack([r_n, r_e], axis=-1)
+
+
+def obstacle_candidate(offset_n, offset_e, inside, valid):
+    """An obstacle as an avoidance candidate, elementwise, from the offset of the vessel from its closest point (m).
+
+    Returns (r_n, r_e, distance): the unit vector from the obstacle through the vessel
+    (outwards when ``inside`` a polygon) and the signed distance, negative inside, +inf
+    for an invalid (padding) obstacle slot.
+    """
+    r_n, r_e, norm = unit_entries(offset_n, offset_e)
+    return select(inside, -r_n, r_n), select(inside, -r_e, r_e), select(valid, select(inside, -norm, norm), np.inf)
+
+
+def vessel_candidate(own_n, own_e, other_n, other_e, same):
+    """Another vessel as an avoidance candidate, elementwise: (r_n, r_e, distance).
+
+    The unit vector from the other vessel to this one and their centre distance, m;
+    +inf when the two are the ``same`` vessel.
+    """
+    r_n, r_e, norm = unit_entries(own_n - other_n, own_e - other_e)
+    return r_n, r_e, select(same, np.inf, norm)
+
+
+def vessel_candidates(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every vessel as a candidate of every vessel, as :func:`closest_obstacle_points` returns the obstacles.
+
+    Returns points (B, n, n, 2) (``[b, i, j]`` the position of vessel j), distance
+    (B, n, n) (+inf on the diagonal) and r_hat (B, n, n, 2) (from j towards i).
+    """
+    bsz, n, _ = positions.shape
+    own, other = positions[:, :, None, :], positions[:, None, :, :]
+    r_n, r_e, distance = vessel_candidate(own[..., 0], own[..., 1], other[..., 0], other[..., 1], np.eye(n, dtype=bool))
+    return np.broadcast_to(other, (bsz, n, n, 2)), distance, np.stack([r_n, r_e], axis=-1)
+
+
+def closest_distances(field: ObstacleField, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distances of every vessel to every other vessel (B, n, n; +inf to itself) and signed to every obstacle (B, n, O), m.
+
+    The distances of a :class:`~usv_formation_env.state.StepRecord`, at one instant.
+    """
+    vessels = vessel_candidates(positions)[1]
+    if not field.num_obstacles:
+        return vessels, np.zeros((*positions.shape[:2], 0))
+    return vessels, closest_obstacle_points(field, positions)[1]

@@ -28,8 +28,8 @@ from typing import NamedTuple
 import numpy as np
 
 from ..config import GuidanceConfig
-from ..geometry import pinv_sym2_entries, select, unit_or_default
-from ..obstacles import ObstacleField, closest_obstacle_points
+from ..geometry import k_smallest, pinv_sym2_entries, select
+from ..obstacles import ObstacleField, closest_obstacle_points, vessel_candidates
 
 __all__ = [
     "GROUP_OFFSET_M",
@@ -187,11 +187,6 @@ def priority_key(distance, is_vessel, active, literal, factor, vessels_first):
     return select(active, select(literal, grouped, discounted), np.inf)
 
 
-def k_smallest(keys, k):
-    """Indices of the k smallest keys along the last axis, the lower index first among equal keys (a stable sort)."""
-    return np.argsort(keys, kind="mergesort")[..., :k]
-
-
 def task_level(active, distance, r_n, r_e, point_n, point_e, is_vessel, source, own_n, own_e):
     """One priority level of :class:`ObstacleTasks` from the candidate sorted there, elementwise.
 
@@ -270,12 +265,8 @@ def select_obstacle_tasks(
     comes first; environmental obstacles and vessels are ordered by the
     ``priority_rule`` (see :class:`~usv_formation_env.config.GuidanceConfig`).
     """
-    bsz, n, _ = positions.shape
     obs_points, obs_dist, obs_rhat = closest_obstacle_points(field, positions)
-    rel = positions[:, :, None, :] - positions[:, None, :, :]  # vessel j -> vessel i
-    ves_rhat, ves_dist = unit_or_default(rel)
-    ves_dist = np.where(np.eye(n, dtype=bool), np.inf, ves_dist)
-    ves_points = np.broadcast_to(positions[:, None, :, :], (bsz, n, n, 2))
+    ves_points, ves_dist, ves_rhat = vessel_candidates(positions)
 
     distance = np.concatenate([obs_dist, ves_dist], axis=-1)
     r_hat = np.concatenate([obs_rhat, ves_rhat], axis=-2)
