@@ -14,6 +14,7 @@ __all__ = [
     "k_smallest",
     "pinv_sym2",
     "pinv_sym2_entries",
+    "precedes",
     "rotation_2d",
     "unit_entries",
     "unit_or_default",
@@ -110,10 +111,26 @@ def pinv_sym2(mat: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
     return np.stack([np.stack([i00, i01], axis=-1), np.stack([i01, i11], axis=-1)], axis=-2)
 
 
+def precedes(key_a, index_a, key_b, index_b):
+    """Whether candidate a is selected before candidate b, elementwise: the smaller key first, the lower index among equal keys.
+
+    The order of a stable sort, with a NaN key counted as +inf. The one rule of
+    :func:`k_smallest`; the compiled backend selects with it too, by k scans of a row.
+    """
+    a = select(key_a != key_a, np.inf, key_a)
+    b = select(key_b != key_b, np.inf, key_b)
+    return (a < b) | ((a == b) & (index_a < index_b))
+
+
 def k_smallest(keys, k):
-    """Indices of the k smallest keys along the last axis, the lower index first among equal keys (a stable sort).
+    """Indices of the k smallest keys along the last axis, in the order of :func:`precedes`.
 
     The one selection of the nearest candidates: the NSB obstacle tasks and the observed
-    vessels and obstacles, in numpy and (on one vessel's keys) compiled.
+    vessels and obstacles. Each candidate's rank is the number of candidates that
+    precede it; the candidate of rank r goes to place r.
     """
-    return np.argsort(keys, kind="mergesort")[..., :k]
+    index = np.arange(keys.shape[-1])
+    rank = precedes(keys[..., :, None], index[:, None], keys[..., None, :], index).sum(axis=-2)
+    order = np.empty(keys.shape, dtype=np.int64)
+    np.put_along_axis(order, rank, np.broadcast_to(index, keys.shape), axis=-1)
+    return order[..., :k]

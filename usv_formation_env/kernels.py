@@ -13,13 +13,15 @@ work arrays and the sums over vessels; every formula is the one of its module:
 - ``_nsb_loop``: the task velocities, candidate activity, priority key, task levels and
   compositions of :mod:`usv_formation_env.guidance.nsb`, the candidates of
   :func:`~usv_formation_env.obstacles.obstacle_candidate` and
-  :func:`~usv_formation_env.obstacles.vessel_candidate`, the selection
-  :func:`~usv_formation_env.geometry.k_smallest`;
+  :func:`~usv_formation_env.obstacles.vessel_candidate`, and the nearest-k selection of
+  :func:`~usv_formation_env.geometry.k_smallest` by its rule
+  :func:`~usv_formation_env.geometry.precedes` (``_k_smallest``: k scans of a row, no
+  allocation, where numpy ranks the whole batch at once);
 - ``_observation_loop``: :func:`~usv_formation_env.observation.own_fields`,
   :func:`~usv_formation_env.observation.vessel_fields` and
   :func:`~usv_formation_env.observation.obstacle_fields`, placed by
   :func:`~usv_formation_env.observation.observation_offsets`, the nearest ones chosen by
-  the same :func:`~usv_formation_env.geometry.k_smallest` over the same candidates;
+  the same ``_k_smallest`` over the same candidates as the NSB loop;
 - ``_score_loop``: the contact rule, onset, shortfall, effort and tally step of
   :mod:`usv_formation_env.metrics`; the weighting of the terms is
   :func:`~usv_formation_env.reward.reward_output`, run in numpy on the loop's outputs.
@@ -180,7 +182,7 @@ _formation_task = _compile(nsb.formation_task_velocity)
 _candidate_active = _compile(nsb.candidate_active)
 _vessels_first = _compile(nsb.vessels_come_first)
 _priority_key = _compile(nsb.priority_key, select=_select)
-_k_smallest = _compile(geometry.k_smallest)
+_precedes = _compile(geometry.precedes, select=_select)
 _task_level = _compile(nsb.task_level, select=_select)
 _obstacle_gain = _compile(nsb.obstacle_gain, select=_select)
 _obstacle_task_error = _compile(nsb.obstacle_task_error, select=_select)
@@ -190,6 +192,28 @@ _vessel_candidate = _compile(obstacles.vessel_candidate, select=_select, unit_en
 # Rows of a candidate work array (one column per obstacle, then per other vessel).
 _CAND_D, _CAND_RN, _CAND_RE, _CAND_PN, _CAND_PE, _CAND_KEY = range(6)
 _CAND_ROWS = 6
+
+
+@_jit
+def _k_smallest(keys, k, taken, order):
+    """:func:`~usv_formation_env.geometry.k_smallest` of one row of keys into ``order``; returns how many (min(k, len)).
+
+    k scans of the row, each taking the candidate that no other untaken one
+    :func:`~usv_formation_env.geometry.precedes`: the same order as numpy's ranks,
+    without allocating (``taken`` is a work row of the row's length).
+    """
+    m = keys.shape[0]
+    count = min(k, m)
+    for c in range(m):
+        taken[c] = False
+    for slot in range(count):
+        best = -1
+        for c in range(m):
+            if not taken[c] and (best < 0 or _precedes(keys[c], c, keys[best], best)):
+                best = c
+        taken[best] = True
+        order[slot] = best
+    return count
 
 
 @_jit
@@ -331,6 +355,8 @@ def _nsb_loop(
     for b in numba.prange(batch):
         cand = np.empty((_CAND_ROWS, num_cand))
         cand_on = np.empty(num_cand, dtype=np.bool_)
+        taken = np.empty(num_cand, dtype=np.bool_)
+        order = np.empty(num_cand, dtype=np.int64)
         null = np.empty((n, 3))
         acc = np.zeros((n, 2))
         mean_n, mean_e = _fleet_mean(positions, b)
@@ -375,7 +401,7 @@ def _nsb_loop(
             vessels_first = _vessels_first(closest_vessel, closest_obstacle, factor)
             for c in range(num_cand):
                 cand[_CAND_KEY, c] = _priority_key(cand[_CAND_D, c], c >= num_obs, cand_on[c], literal, factor, vessels_first)
-            order = _k_smallest(cand[_CAND_KEY], num_levels)
+            _k_smallest(cand[_CAND_KEY], num_levels, taken, order)
             chosen = 0
             worst = 0.0
             for level in range(num_levels):
@@ -470,6 +496,8 @@ def _observation_loop(
     for b in numba.prange(batch):
         ves = np.empty((_VESSEL_ROWS, n))
         cand = np.empty((_CAND_ROWS, num_obs))
+        taken = np.empty(max(n, num_obs), dtype=np.bool_)
+        order = np.empty(max(n, num_obs), dtype=np.int64)
         mean_n, mean_e = _fleet_mean(eta, b)
         for i in range(n):
             ves[_COS, i] = np.cos(eta[b, i, 2])
@@ -491,24 +519,24 @@ def _observation_loop(
                 d_n = eta[b, j, 0] - p_n
                 d_e = eta[b, j, 1] - p_e
                 ves[_KEY, j] = np.inf if j == i else d_n * d_n + d_e * d_e
-            order = _k_smallest(ves[_KEY], k_v)
+            count = _k_smallest(ves[_KEY], k_v, taken, order)
             for slot in range(k_v):
-                taken = slot < order.shape[0]
-                pick = order[slot] if taken else i
+                chosen = slot < count
+                pick = order[slot] if chosen else i
                 near = _vessel_fields(
                     c, s, eta[b, pick, 0] - p_n, eta[b, pick, 1] - p_e, ves[_VEL_N, pick] - ves[_VEL_N, i],
-                    ves[_VEL_E, pick] - ves[_VEL_E, i], taken and _observed(ves[_KEY, pick]),
+                    ves[_VEL_E, pick] - ves[_VEL_E, i], chosen and _observed(ves[_KEY, pick]),
                 )  # fmt: skip
                 _put(out, b, i, vessels_col + slot * _VESSEL_WIDTH, near, low, high)
             # The k_o nearest obstacles by signed distance, from the candidates of the NSB loop.
             _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand)
-            order = _k_smallest(cand[_CAND_D], k_o)
+            count = _k_smallest(cand[_CAND_D], k_o, taken, order)
             for slot in range(k_o):
-                taken = slot < order.shape[0]
-                pick = order[slot] if taken else 0
-                rel_n = cand[_CAND_PN, pick] - p_n if taken else 0.0
-                rel_e = cand[_CAND_PE, pick] - p_e if taken else 0.0
-                near = _obstacle_fields(c, s, rel_n, rel_e, taken and _observed(cand[_CAND_D, pick]))
+                chosen = slot < count
+                pick = order[slot] if chosen else 0
+                rel_n = cand[_CAND_PN, pick] - p_n if chosen else 0.0
+                rel_e = cand[_CAND_PE, pick] - p_e if chosen else 0.0
+                near = _obstacle_fields(c, s, rel_n, rel_e, chosen and _observed(cand[_CAND_D, pick]))
                 _put(out, b, i, obstacles_col + slot * _OBSTACLE_WIDTH, near, low, high)
             if has_nsb:
                 _put(out, b, i, nsb_col, _heading(c, s, nsb[b, i, 0], nsb[b, i, 1]), low, high)

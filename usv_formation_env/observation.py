@@ -15,12 +15,13 @@ in the residual mode): :func:`observation_layout` names and bounds them,
 elementwise function (:func:`own_fields`, :func:`vessel_fields`, :func:`obstacle_fields`).
 :func:`build_observations` runs those functions broadcast over the batch; the compiled
 backend (:class:`usv_formation_env.kernels.NumbaBackend`) runs them per vessel, with the
-same offsets and the same nearest-k selection
-(:func:`~usv_formation_env.geometry.k_smallest`); the two agree to round-off.
+same offsets and the same nearest-k selection rule
+(:func:`~usv_formation_env.geometry.precedes`); the two agree to round-off.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -162,20 +163,20 @@ class ObservationOffsets(NamedTuple):
     size: int
 
 
-def _observation_groups(env: EnvConfig, include_nsb: bool) -> tuple[tuple[FieldGroup, int], ...]:
+def _observation_groups(k_vessels: int, k_obstacles: int, include_nsb: bool) -> tuple[tuple[FieldGroup, int], ...]:
     """The field groups of an observation, in order, with their repeat counts."""
-    return (
-        (OWN_FIELDS, 1),
-        (VESSEL_FIELDS, env.k_nearest_vessels),
-        (OBSTACLE_FIELDS, env.k_nearest_obstacles),
-        (NSB_FIELDS, int(include_nsb)),
-    )
+    return ((OWN_FIELDS, 1), (VESSEL_FIELDS, k_vessels), (OBSTACLE_FIELDS, k_obstacles), (NSB_FIELDS, int(include_nsb)))
 
 
 def observation_offsets(env: EnvConfig, include_nsb: bool) -> ObservationOffsets:
     """Where each group of :func:`observation_layout` starts, and the observation size."""
-    starts = np.cumsum([0] + [group.width * count for group, count in _observation_groups(env, include_nsb)])
-    return ObservationOffsets(*(int(x) for x in starts[1:]))
+    return _offsets(env.k_nearest_vessels, env.k_nearest_obstacles, bool(include_nsb))
+
+
+@functools.cache
+def _offsets(k_vessels: int, k_obstacles: int, include_nsb: bool) -> ObservationOffsets:
+    groups = _observation_groups(k_vessels, k_obstacles, include_nsb)
+    return ObservationOffsets(*(int(x) for x in np.cumsum([group.width * count for group, count in groups])))
 
 
 def _layout(groups: tuple[tuple[FieldGroup, int], ...], bounds: dict[str, tuple[float, float]]) -> Layout:
@@ -210,7 +211,8 @@ def observation_layout(env: EnvConfig, include_nsb: bool) -> Layout:
         relative_speed=2 * SPEED_BOUND_M_S,
         command=float(np.sqrt(2.0) * env.velocity_scale),
     )
-    return _layout(_observation_groups(env, include_nsb), {**bounds, "flag": (0.0, 1.0)})
+    groups = _observation_groups(env.k_nearest_vessels, env.k_nearest_obstacles, include_nsb)
+    return _layout(groups, {**bounds, "flag": (0.0, 1.0)})
 
 
 def state_layout(config: FleetConfig) -> Layout:
