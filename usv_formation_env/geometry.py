@@ -114,12 +114,11 @@ def pinv_sym2(mat: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
 def precedes(key_a, index_a, key_b, index_b):
     """Whether candidate a is selected before candidate b, elementwise: the smaller key first, the lower index among equal keys.
 
-    The order of a stable sort, with a NaN key counted as +inf. The one rule of
-    :func:`k_smallest`; the compiled backend selects with it too, by k scans of a row.
+    The order of a stable sort (``np.argsort(kind="stable")``), NaN keys last. The one
+    rule of :func:`k_smallest`; the compiled backend selects with it too, one row at a time.
     """
-    a = select(key_a != key_a, np.inf, key_a)
-    b = select(key_b != key_b, np.inf, key_b)
-    return (a < b) | ((a == b) & (index_a < index_b))
+    lower = index_a < index_b
+    return (key_a < key_b) | ((key_a == key_b) & lower) | ((key_b != key_b) & ((key_a == key_a) | lower))
 
 
 def k_smallest(keys, k):

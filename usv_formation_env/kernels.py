@@ -15,8 +15,8 @@ work arrays and the sums over vessels; every formula is the one of its module:
   :func:`~usv_formation_env.obstacles.obstacle_candidate` and
   :func:`~usv_formation_env.obstacles.vessel_candidate`, and the nearest-k selection of
   :func:`~usv_formation_env.geometry.k_smallest` by its rule
-  :func:`~usv_formation_env.geometry.precedes` (``_k_smallest``: k scans of a row, no
-  allocation, where numpy ranks the whole batch at once);
+  :func:`~usv_formation_env.geometry.precedes` (``_k_smallest``: one insertion pass over
+  a row, no allocation, where numpy ranks the whole batch at once);
 - ``_observation_loop``: :func:`~usv_formation_env.observation.own_fields`,
   :func:`~usv_formation_env.observation.vessel_fields` and
   :func:`~usv_formation_env.observation.obstacle_fields`, placed by
@@ -195,24 +195,28 @@ _CAND_ROWS = 6
 
 
 @_jit
-def _k_smallest(keys, k, taken, order):
+def _k_smallest(keys, k, order):
     """:func:`~usv_formation_env.geometry.k_smallest` of one row of keys into ``order``; returns how many (min(k, len)).
 
-    k scans of the row, each taking the candidate that no other untaken one
-    :func:`~usv_formation_env.geometry.precedes`: the same order as numpy's ranks,
-    without allocating (``taken`` is a work row of the row's length).
+    One pass over the row keeps the first places sorted by
+    :func:`~usv_formation_env.geometry.precedes` (an insertion into them where a key
+    precedes the last one kept): the same order as numpy's ranks, without allocating.
     """
-    m = keys.shape[0]
-    count = min(k, m)
-    for c in range(m):
-        taken[c] = False
-    for slot in range(count):
-        best = -1
-        for c in range(m):
-            if not taken[c] and (best < 0 or _precedes(keys[c], c, keys[best], best)):
-                best = c
-        taken[best] = True
-        order[slot] = best
+    limit = min(k, keys.shape[0])
+    count = 0
+    for c in range(keys.shape[0]):
+        key = keys[c]
+        if count < limit:
+            place = count
+            count += 1
+        elif limit > 0 and _precedes(key, c, keys[order[limit - 1]], order[limit - 1]):
+            place = limit - 1
+        else:
+            continue
+        while place > 0 and _precedes(key, c, keys[order[place - 1]], order[place - 1]):
+            order[place] = order[place - 1]
+            place -= 1
+        order[place] = c
     return count
 
 
@@ -355,7 +359,6 @@ def _nsb_loop(
     for b in numba.prange(batch):
         cand = np.empty((_CAND_ROWS, num_cand))
         cand_on = np.empty(num_cand, dtype=np.bool_)
-        taken = np.empty(num_cand, dtype=np.bool_)
         order = np.empty(num_cand, dtype=np.int64)
         null = np.empty((n, 3))
         acc = np.zeros((n, 2))
@@ -401,7 +404,7 @@ def _nsb_loop(
             vessels_first = _vessels_first(closest_vessel, closest_obstacle, factor)
             for c in range(num_cand):
                 cand[_CAND_KEY, c] = _priority_key(cand[_CAND_D, c], c >= num_obs, cand_on[c], literal, factor, vessels_first)
-            _k_smallest(cand[_CAND_KEY], num_levels, taken, order)
+            _k_smallest(cand[_CAND_KEY], num_levels, order)
             chosen = 0
             worst = 0.0
             for level in range(num_levels):
@@ -496,7 +499,6 @@ def _observation_loop(
     for b in numba.prange(batch):
         ves = np.empty((_VESSEL_ROWS, n))
         cand = np.empty((_CAND_ROWS, num_obs))
-        taken = np.empty(max(n, num_obs), dtype=np.bool_)
         order = np.empty(max(n, num_obs), dtype=np.int64)
         mean_n, mean_e = _fleet_mean(eta, b)
         for i in range(n):
@@ -519,7 +521,7 @@ def _observation_loop(
                 d_n = eta[b, j, 0] - p_n
                 d_e = eta[b, j, 1] - p_e
                 ves[_KEY, j] = np.inf if j == i else d_n * d_n + d_e * d_e
-            count = _k_smallest(ves[_KEY], k_v, taken, order)
+            count = _k_smallest(ves[_KEY], k_v, order)
             for slot in range(k_v):
                 chosen = slot < count
                 pick = order[slot] if chosen else i
@@ -530,7 +532,7 @@ def _observation_loop(
                 _put(out, b, i, vessels_col + slot * _VESSEL_WIDTH, near, low, high)
             # The k_o nearest obstacles by signed distance, from the candidates of the NSB loop.
             _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand)
-            count = _k_smallest(cand[_CAND_D], k_o, taken, order)
+            count = _k_smallest(cand[_CAND_D], k_o, order)
             for slot in range(k_o):
                 chosen = slot < count
                 pick = order[slot] if chosen else 0
