@@ -3,7 +3,7 @@
 :class:`BatchedFleetEnv` is the one implementation of the RL environment. It decodes
 the actions (:mod:`~usv_formation_env.actions`), advances the simulation core
 (:class:`~usv_formation_env.simulation.FleetSimulation`), scores the step
-(:func:`~usv_formation_env.reward.score_step`), builds the observations
+(:func:`~usv_formation_env.reward.score_step`, by the simulation's backend), builds the observations
 (:mod:`~usv_formation_env.observation`), keeps each episode's bookkeeping and restarts
 finished episodes. Every adapter runs it: the PettingZoo env ``usv_formation_v0`` is
 the batch of one without automatic reset, the stable-baselines3 ``VecEnv`` and the
@@ -82,12 +82,11 @@ import numpy as np
 
 from .actions import action_to_thrust, action_to_velocity, residual_to_velocity, velocity_to_action
 from .config import ConfigError, FleetConfig, config_from_dict
-from .geometry import unit_or_default
 from .guidance.nsb import GuidanceOutput
 from .metrics import EpisodeTally, barycenter_error, formation_error, vessel_clearance
-from .observation import Layout, build_observations, build_state, observation_layout, state_layout
-from .obstacles import closest_obstacle_points
-from .reward import REWARD_TERMS, RewardOutput, score_step
+from .observation import Layout, build_state, observation_layout, state_layout
+from .obstacles import closest_distances
+from .reward import REWARD_TERMS, RewardOutput
 from .scenarios import DEFAULT_SCENARIO, make_config
 from .simulation import FleetSimulation, FleetState, StepRecord
 from .world import World, WorldSampler, episode_world_rng, sample_worlds
@@ -226,6 +225,13 @@ def batched_env(
     return BatchedFleetEnv(cfg, num_envs=num_envs, world_sampler=world_sampler, exclude_seeds=exclude_seeds, autoreset=autoreset)
 
 
+def _after_reset(value):
+    """``value``, which exists once the env has been reset (RuntimeError before)."""
+    if value is None:
+        raise RuntimeError("the env has not been reset yet: call reset(seed=...) first")
+    return value
+
+
 class BatchedFleetEnv:
     """B episodes of the ``usv_formation_v0`` task stepped together; build it with :func:`batched_env`.
 
@@ -285,9 +291,7 @@ class BatchedFleetEnv:
     @property
     def fleet_state(self) -> FleetState:
         """The current simulation state (batch B). Privileged: for NSB and analysis."""
-        if self._state is None:
-            raise RuntimeError("the env has not been reset yet: call reset(seed=...) first")
-        return self._state
+        return _after_reset(self._state)
 
     @property
     def last_step_record(self) -> StepRecord | None:
@@ -297,9 +301,7 @@ class BatchedFleetEnv:
     @property
     def tally(self) -> EpisodeTally:
         """Running totals of the current episodes."""
-        if self._tally is None:
-            raise RuntimeError("the env has not been reset yet: call reset(seed=...) first")
-        return self._tally
+        return _after_reset(self._tally)
 
     @property
     def episode_steps(self) -> np.ndarray:
@@ -336,13 +338,15 @@ class BatchedFleetEnv:
         nsb = None
         if self.action_mode == "residual":
             nsb = action_to_velocity(self.nsb_action(), self.config.env.velocity_scale)
-        return build_observations(
-            self.observation_layout, self.config.env, self.simulation, self.fleet_state, nsb, reference=self._reference
-        )
+        sim, state = self.simulation, self.fleet_state
+        sigma_bd, sigma_dot_bd = sim.barycenter_reference(state.time) if self._reference is None else self._reference
+        return sim.backend.observations(self.observation_layout, state, sigma_bd, sigma_dot_bd, sim.world.obstacles, nsb)
 
     def state(self) -> np.ndarray:
         """Global state vectors, float32 (B, S); fields in ``state_layout``."""
-        return build_state(self.state_layout, self.simulation, self.fleet_state)
+        sim, state = self.simulation, self.fleet_state
+        sigma_bd, sigma_dot_bd = sim.barycenter_reference(state.time)
+        return build_state(self.state_layout, state, sigma_bd, sigma_dot_bd, sim.world.current)
 
     # ------------------------------------------------------------ seeds and worlds
     def _seed_slot(self, b: int, seed: int | None) -> int:
@@ -478,7 +482,7 @@ class BatchedFleetEnv:
         sim = self.simulation
         state, record = sim.step_thrust(self._state, command) if thrust else sim.step(self._state, command)
         reference = sim.barycenter_reference(state.time)
-        out, tally = score_step(self.config, state, record, reference[0], self._tally, sim.backend)
+        out, tally = sim.backend.score(state, record, reference[0], self._tally)
         steps = self._steps + 1
         returns = self._returns + out.reward
         truncated = steps >= self._guidance_steps
@@ -528,10 +532,7 @@ class BatchedFleetEnv:
     def _initial_metrics(self) -> dict[str, np.ndarray]:
         state = self.fleet_state
         pos = state.positions
-        _, ves = unit_or_default(pos[:, :, None, :] - pos[:, None, :, :])
-        ves = np.where(np.eye(self.n_vessels, dtype=bool), np.inf, ves)
-        obs = closest_obstacle_points(self.simulation.world.obstacles, pos)[1]
-        clearance = vessel_clearance(ves, obs).min(axis=-1)
+        clearance = vessel_clearance(*closest_distances(self.simulation.world.obstacles, pos)).min(axis=-1)
         fe = formation_error(pos, state.offsets)
         be = barycenter_error(pos, self._reference[0])
         zeros = np.zeros(self.num_envs, dtype=np.int64)

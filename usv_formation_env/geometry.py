@@ -9,10 +9,14 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "UNIT_EPS",
     "closest_point_on_segments",
+    "k_smallest",
     "pinv_sym2",
     "pinv_sym2_entries",
+    "precedes",
     "rotation_2d",
+    "unit_entries",
     "unit_or_default",
     "wrap_angle",
 ]
@@ -54,16 +58,26 @@ def closest_point_on_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np
     return a + t[..., None] * ab
 
 
-def unit_or_default(vec: np.ndarray, eps: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
-    """Unit vectors and norms of ``vec`` (..., 2); a vector shorter than eps maps to north.
+UNIT_EPS = 1e-9
+"""Length below which :func:`unit_entries` maps a vector to north, m."""
+
+
+def unit_entries(x_n, x_e, eps=UNIT_EPS):
+    """Unit vector and norm of (x_n, x_e), elementwise: (u_n, u_e, norm); a vector shorter than eps maps to north.
 
     The fallback guards the obstacle task's r_hat when a vessel sits on an obstacle
     point: any fixed unit vector keeps the task well defined there.
     """
-    norm = np.sqrt(np.einsum("...i,...i->...", vec, vec))
+    norm = np.sqrt(x_n * x_n + x_e * x_e)
     safe = norm > eps
-    unit = np.where(safe[..., None], vec / np.where(safe, norm, 1.0)[..., None], np.array([1.0, 0.0]))
-    return unit, norm
+    scale = select(safe, norm, 1.0)
+    return select(safe, x_n / scale, 1.0), select(safe, x_e / scale, 0.0), norm
+
+
+def unit_or_default(vec: np.ndarray, eps: float = UNIT_EPS) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors and norms of ``vec`` (..., 2), as :func:`unit_entries`: shapes (..., 2) and (...)."""
+    u_n, u_e, norm = unit_entries(vec[..., 0], vec[..., 1], eps)
+    return np.stack([u_n, u_e], axis=-1), norm
 
 
 def pinv_sym2_entries(a, b, d, rtol=1e-9):
@@ -95,3 +109,27 @@ def pinv_sym2(mat: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
     """Pseudo-inverse of symmetric PSD 2x2 matrices, shape (..., 2, 2); see :func:`pinv_sym2_entries`."""
     i00, i01, i11 = pinv_sym2_entries(mat[..., 0, 0], mat[..., 0, 1], mat[..., 1, 1], rtol)
     return np.stack([np.stack([i00, i01], axis=-1), np.stack([i01, i11], axis=-1)], axis=-2)
+
+
+def precedes(key_a, index_a, key_b, index_b):
+    """Whether candidate a is selected before candidate b, elementwise: the smaller key first, the lower index among equal keys.
+
+    The order of a stable sort (``np.argsort(kind="stable")``), NaN keys last. The one
+    rule of :func:`k_smallest`; the compiled backend selects with it too, one row at a time.
+    """
+    lower = index_a < index_b
+    return (key_a < key_b) | ((key_a == key_b) & lower) | ((key_b != key_b) & ((key_a == key_a) | lower))
+
+
+def k_smallest(keys, k):
+    """Indices of the k smallest keys along the last axis, in the order of :func:`precedes`.
+
+    The one selection of the nearest candidates: the NSB obstacle tasks and the observed
+    vessels and obstacles. Each candidate's rank is the number of candidates that
+    precede it; the candidate of rank r goes to place r.
+    """
+    index = np.arange(keys.shape[-1])
+    rank = precedes(keys[..., :, None], index[:, None], keys[..., None, :], index).sum(axis=-2)
+    order = np.empty(keys.shape, dtype=np.int64)
+    np.put_along_axis(order, rank, np.broadcast_to(index, keys.shape), axis=-1)
+    return order[..., :k]

@@ -1,18 +1,44 @@
-"""Compiled inner loop of a guidance step (optional; needs numba).
+"""The step compiled with numba (optional): :class:`NumbaBackend`, four loops over episodes and vessels.
 
-One guidance step holds the command for ``control_steps`` maneuvering-control steps,
-each integrated by ``physics_steps`` RK4 steps, and tracks the closest distances at
-every control step. :meth:`FleetSimulation.step` runs that loop in numpy over the whole
-batch; this module compiles the same loop with numba, per episode, from the *same*
-elementwise functions (:func:`~usv_formation_env.dynamics.vessel_rk4`,
-:func:`~usv_formation_env.control.course_speed_control`,
-:func:`~usv_formation_env.obstacles.segment_offset`): only the loops are written here,
-no physics or control law. Two choices make the loops fast:
+:class:`~usv_formation_env.backend.NumpyBackend` runs the step broadcast over the whole
+batch; this module compiles the same step, per episode and per vessel, from the *same*
+elementwise functions, called with scalars. The loops hold only the iteration, the
+work arrays and the sums over vessels; every formula is the one of its module:
 
-- the trigonometry of those functions is bound to :mod:`usv_formation_env.vecmath`
-  (arithmetic, not C library calls), and each episode's vessels are held column-wise in
-  a small work array, so that the loops over vessels compile to SIMD instructions
-  (``tests/test_vecmath.py`` checks that no libm call is left in the loop);
+- ``_advance_loop`` (one guidance step: ``control_steps`` maneuvering-control steps,
+  each integrated by ``physics_steps`` RK4 steps, and the closest distances at every
+  control step): :func:`~usv_formation_env.dynamics.vessel_rk4`,
+  :func:`~usv_formation_env.control.course_speed_control`,
+  :func:`~usv_formation_env.obstacles.segment_offset`;
+- ``_nsb_loop``: the task velocities, candidate activity, priority key, task levels and
+  compositions of :mod:`usv_formation_env.guidance.nsb`, the candidates of
+  :func:`~usv_formation_env.obstacles.obstacle_candidate` and
+  :func:`~usv_formation_env.obstacles.vessel_candidate`, and the nearest-k selection of
+  :func:`~usv_formation_env.geometry.k_smallest` by its rule
+  :func:`~usv_formation_env.geometry.precedes` (``_k_smallest``: one insertion pass over
+  a row, no allocation, where numpy ranks the whole batch at once);
+- ``_observation_loop``: :func:`~usv_formation_env.observation.own_fields`,
+  :func:`~usv_formation_env.observation.vessel_fields` and
+  :func:`~usv_formation_env.observation.obstacle_fields`, placed by
+  :func:`~usv_formation_env.observation.observation_offsets`, the nearest ones chosen by
+  the same ``_k_smallest`` over the same candidates as the NSB loop;
+- ``_score_loop``: the contact rule, onset, shortfall, effort and tally step of
+  :mod:`usv_formation_env.metrics`; the weighting of the terms is
+  :func:`~usv_formation_env.reward.reward_output`, run in numpy on the loop's outputs.
+
+Two pieces are written as loops here because numpy writes them as array reductions:
+the closest segment of an obstacle (``_obstacle_offset``, the ``argmin`` of
+:func:`~usv_formation_env.obstacles.closest_obstacle_points`) and the closest approaches
+of a step (tracked as squared distances, the square root taken once). Sums over vessels
+run in vessel order, so the two backends agree to round-off, not bit for bit.
+
+Two choices make the loops fast:
+
+- the trigonometry of the dynamics and the controller is bound to
+  :mod:`usv_formation_env.vecmath` (arithmetic, not C library calls), and each
+  episode's vessels are held column-wise in a small work array, so that the loops over
+  vessels compile to SIMD instructions (``tests/test_vecmath.py`` checks that no libm
+  call is left in the advance loop);
 - batches of at least :data:`PARALLEL_MIN_BATCH` episodes run on all cores (prange).
 
 Importing this module imports numba; the core imports it only when a simulation uses
@@ -21,7 +47,6 @@ Importing this module imports numba; the core imports it only when a simulation 
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import sys
 import types
@@ -33,19 +58,14 @@ import numpy as np
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from . import control, dynamics, geometry, metrics, observation, obstacles, reward, vecmath
+from .backend import NumpyBackend
+from .config import ControllerConfig, VesselConfig
 from .guidance import nsb
-from .metrics import EpisodeTally
-from .reward import REWARD_TERMS, RewardOutput
 
-__all__ = ["advance_kernel", "available", "nsb_kernel"]
+__all__ = ["PARALLEL_MIN_BATCH", "NumbaBackend"]
 
 PARALLEL_MIN_BATCH = 16
 """Batches at least this large run episodes on all cores (numba prange)."""
-
-
-def available() -> bool:
-    """True: this module imported, so numba is installed."""
-    return True
 
 
 def _select_scalar(condition, if_true, if_false):
@@ -151,36 +171,94 @@ def _obstacle_offset(p_n, p_e, segments, orientation, b, o):
     return off_n, off_e, inside
 
 
-@_jit
-def _take_smallest(keys, taken):
-    """Index of the smallest finite key not yet taken, now marked taken; -1 when none is left.
-
-    Called k times, it yields the k smallest keys in order, the lower index first among
-    equal keys (as a stable sort): the selection of the NSB obstacle tasks and of the
-    observed nearest vessels and obstacles.
-    """
-    pick = -1
-    best = np.inf
-    for c in range(keys.shape[0]):
-        if not taken[c] and keys[c] < best:
-            best = keys[c]
-            pick = c
-    if pick >= 0:
-        taken[pick] = True
-    return pick
-
-
 _sequential = _compile(nsb.sequential_level, select=_select)
 _augmented = _compile(nsb.augmented_level, select=_select, project=_project)
+_augmented_command = _compile(nsb.augmented_command, project=_project)
 _pinv2 = _compile(geometry.pinv_sym2_entries, select=_select)
+_unit = _compile(geometry.unit_entries, select=_select)
+_barycenter_task = _compile(nsb.barycenter_task_velocity)
+_slot_error = _compile(nsb.slot_error)
+_formation_task = _compile(nsb.formation_task_velocity)
+_candidate_active = _compile(nsb.candidate_active)
+_vessels_first = _compile(nsb.vessels_come_first)
+_priority_key = _compile(nsb.priority_key, select=_select)
+_precedes = _compile(geometry.precedes, select=_select)
+_task_level = _compile(nsb.task_level, select=_select)
+_obstacle_gain = _compile(nsb.obstacle_gain, select=_select)
+_obstacle_task_error = _compile(nsb.obstacle_task_error, select=_select)
+_obstacle_candidate = _compile(obstacles.obstacle_candidate, select=_select, unit_entries=_unit)
+_vessel_candidate = _compile(obstacles.vessel_candidate, select=_select, unit_entries=_unit)
 
-_UNIT_EPS = 1e-9  # as geometry.unit_or_default: a shorter offset maps to north
+# Rows of a candidate work array (one column per obstacle, then per other vessel).
+_CAND_D, _CAND_RN, _CAND_RE, _CAND_PN, _CAND_PE, _CAND_KEY = range(6)
+_CAND_ROWS = 6
+
+
+@_jit
+def _k_smallest(keys, k, order):
+    """:func:`~usv_formation_env.geometry.k_smallest` of one row of keys into ``order``; returns how many (min(k, len)).
+
+    One pass over the row keeps the first places sorted by
+    :func:`~usv_formation_env.geometry.precedes` (an insertion into them where a key
+    precedes the last one kept): the same order as numpy's ranks, without allocating.
+    """
+    limit = min(k, keys.shape[0])
+    count = 0
+    for c in range(keys.shape[0]):
+        key = keys[c]
+        if count < limit:
+            place = count
+            count += 1
+        elif limit > 0 and _precedes(key, c, keys[order[limit - 1]], order[limit - 1]):
+            place = limit - 1
+        else:
+            continue
+        while place > 0 and _precedes(key, c, keys[order[place - 1]], order[place - 1]):
+            order[place] = order[place - 1]
+            place -= 1
+        order[place] = c
+    return count
+
+
+@_jit
+def _fleet_mean(positions, b):
+    """Barycenter (north, east) of episode b of positions (B, n, >= 2), m: summed in vessel order, divided by n."""
+    n = positions.shape[1]
+    mean_n = 0.0
+    mean_e = 0.0
+    for i in range(n):
+        mean_n += positions[b, i, 0]
+        mean_e += positions[b, i, 1]
+    return mean_n / n, mean_e / n
+
+
+@_jit
+def _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand):
+    """Columns 0..O-1 of the candidate work array ``cand`` for a vessel at p: the obstacles of episode b.
+
+    Each column holds what :func:`~usv_formation_env.obstacles.closest_obstacle_points`
+    gives for that obstacle (:func:`~usv_formation_env.obstacles.obstacle_candidate`).
+    """
+    for o in range(segments.shape[1]):
+        off_n, off_e, inside = _obstacle_offset(p_n, p_e, segments, orientation, b, o)
+        cand[_CAND_RN, o], cand[_CAND_RE, o], cand[_CAND_D, o] = _obstacle_candidate(off_n, off_e, inside, valid[b, o])
+        cand[_CAND_PN, o] = p_n - off_n
+        cand[_CAND_PE, o] = p_e - off_e
+
+
 # Parameter tuples travel as float64 arrays (numba unboxes a tuple of floats about 30 times
-# slower than an array) and become tuples again inside the compiled loops.
-NUM_COEFFICIENTS = 10
-NUM_GAINS = 14
-NUM_NSB_PARAMS = 8
-_GROUP_OFFSET = nsb._GROUP_OFFSET
+# slower than an array) and become tuples again inside the compiled loops; their lengths
+# come from the definitions of the tuples.
+NUM_COEFFICIENTS = len(dynamics.VesselModel.from_config(VesselConfig()).coefficients)
+NUM_GAINS = len(control.controller_gains(ControllerConfig()))
+# Positions of the NsbParameters fields in its array (a namedtuple cannot be built inside a parallel loop).
+_SAFE_DISTANCE, _LAMBDA_B, _LAMBDA_F, _LAMBDA_O, _PRIORITY_FACTOR, _LITERAL_RULE, _SET_BASED, _AUGMENTED = (
+    nsb.NsbParameters._fields.index(name)
+    for name in (
+        "safe_distance", "lambda_b", "lambda_f", "lambda_o", "vessel_priority_factor", "literal_rule", "set_based",
+        "augmented",
+    )
+)  # fmt: skip
 
 
 # Rows of the per-episode work array of _advance_loop (one column per vessel).
@@ -265,172 +343,91 @@ def _advance_loop(
 _serial, _parallel = _loop_pair(_advance_loop)
 
 
-def advance_kernel(
-    eta: np.ndarray,
-    nu: np.ndarray,
-    surge_int: np.ndarray,
-    yaw_int: np.ndarray,
-    course_cmd: np.ndarray,
-    command: np.ndarray,
-    thrust: bool,
-    coef: np.ndarray,
-    gains: np.ndarray,
-    current: np.ndarray,
-    segments: np.ndarray,
-    orientation: np.ndarray,
-    valid: np.ndarray,
-    control_steps: int,
-    physics_steps: int,
-    dt: float,
-    control_dt: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Advance the arrays in place over one guidance step; returns (tau_sq_sum, min_ves, min_obs).
-
-    Shapes as in :class:`~usv_formation_env.simulation.FleetState` and
-    :class:`~usv_formation_env.obstacles.ObstacleField`; every array must be C-contiguous
-    float64 (bool for ``valid``) and is modified in place; ``coef`` and ``gains`` are the
-    tuples of :attr:`VesselModel.coefficients` and :func:`controller_gains` as float64 arrays.
-    """
-    batch, n = eta.shape[:2]
-    tau_sq = np.empty((batch, n, 2))  # the loop writes every entry
-    min_ves = np.empty((batch, n, n))
-    min_obs = np.empty((batch, n, segments.shape[1]))
-    loop = _parallel if batch >= PARALLEL_MIN_BATCH else _serial
-    loop(
-        eta, nu, surge_int, yaw_int, course_cmd, command, thrust, coef, gains, current,
-        segments, orientation, valid, control_steps, physics_steps, dt, control_dt,
-        tau_sq, min_ves, min_obs,
-    )  # fmt: skip
-    return tau_sq, min_ves, min_obs
-
-
 def _nsb_loop(
     positions, offsets, sigma_bd, sigma_dot_bd, segments, orientation, valid, params, num_levels,
     velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error,
 ):  # fmt: skip
-    safe, lam_b, lam_f, lam_o, factor, literal_flag, set_based_flag, augmented_flag = to_fixed_tuple(params, NUM_NSB_PARAMS)
-    literal = literal_flag > 0.5
-    set_based = set_based_flag > 0.5
-    augmented = augmented_flag > 0.5
+    safe = params[_SAFE_DISTANCE]
+    lambda_b, lambda_f, lambda_o = params[_LAMBDA_B], params[_LAMBDA_F], params[_LAMBDA_O]
+    factor = params[_PRIORITY_FACTOR]
+    literal = params[_LITERAL_RULE] > 0.5
+    set_based = params[_SET_BASED] > 0.5
+    augmented = params[_AUGMENTED] > 0.5
     batch, n = positions.shape[0], positions.shape[1]
     num_obs = segments.shape[1]
     num_cand = num_obs + n
     for b in numba.prange(batch):
-        cand_d = np.empty(num_cand)
-        cand_rn = np.empty(num_cand)
-        cand_re = np.empty(num_cand)
-        cand_pn = np.empty(num_cand)
-        cand_pe = np.empty(num_cand)
-        cand_key = np.empty(num_cand)
-        taken = np.zeros(num_cand, dtype=np.bool_)
+        cand = np.empty((_CAND_ROWS, num_cand))
+        cand_on = np.empty(num_cand, dtype=np.bool_)
+        order = np.empty(num_cand, dtype=np.int64)
         null = np.empty((n, 3))
         acc = np.zeros((n, 2))
-        # Eq. (9) and eq. (12) in closed form.
-        mean_n = 0.0
-        mean_e = 0.0
-        for i in range(n):
-            mean_n += positions[b, i, 0]
-            mean_e += positions[b, i, 1]
-        mean_n /= n
-        mean_e /= n
-        v_b[b, 0] = sigma_dot_bd[b, 0] + lam_b * (sigma_bd[b, 0] - mean_n)
-        v_b[b, 1] = sigma_dot_bd[b, 1] + lam_b * (sigma_bd[b, 1] - mean_e)
+        mean_n, mean_e = _fleet_mean(positions, b)
+        v_b[b, 0] = _barycenter_task(sigma_dot_bd[b, 0], lambda_b, sigma_bd[b, 0], mean_n)
+        v_b[b, 1] = _barycenter_task(sigma_dot_bd[b, 1], lambda_b, sigma_bd[b, 1], mean_e)
         err_n = 0.0
         err_e = 0.0
         for i in range(n):
-            err_n += offsets[b, i, 0] - (positions[b, i, 0] - mean_n)
-            err_e += offsets[b, i, 1] - (positions[b, i, 1] - mean_e)
+            err_n += _slot_error(offsets[b, i, 0], positions[b, i, 0], mean_n)
+            err_e += _slot_error(offsets[b, i, 1], positions[b, i, 1], mean_e)
         err_n /= n
         err_e /= n
         for i in range(n):
-            v_f[b, i, 0] = lam_f * (offsets[b, i, 0] - (positions[b, i, 0] - mean_n) - err_n)
-            v_f[b, i, 1] = lam_f * (offsets[b, i, 1] - (positions[b, i, 1] - mean_e) - err_e)
+            v_f[b, i, 0] = _formation_task(lambda_f, _slot_error(offsets[b, i, 0], positions[b, i, 0], mean_n), err_n)
+            v_f[b, i, 1] = _formation_task(lambda_f, _slot_error(offsets[b, i, 1], positions[b, i, 1], mean_e), err_e)
         for i in range(n):
             p_n = positions[b, i, 0]
             p_e = positions[b, i, 1]
             nom_n = v_b[b, 0] + v_f[b, i, 0]
             nom_e = v_b[b, 1] + v_f[b, i, 1]
             # Candidates: the closest point of every obstacle, then every other vessel.
-            for o in range(num_obs):
-                off_n, off_e, inside = _obstacle_offset(p_n, p_e, segments, orientation, b, o)
-                norm = np.sqrt(off_n * off_n + off_e * off_e)
-                rn, re = (off_n / norm, off_e / norm) if norm > _UNIT_EPS else (1.0, 0.0)
-                cand_pn[o] = p_n - off_n
-                cand_pe[o] = p_e - off_e
-                if inside:
-                    norm, rn, re = -norm, -rn, -re
-                cand_d[o] = norm if valid[b, o] else np.inf
-                cand_rn[o] = rn
-                cand_re[o] = re
+            _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand)
             for j in range(n):
                 c = num_obs + j
-                rel_n = p_n - positions[b, j, 0]
-                rel_e = p_e - positions[b, j, 1]
-                norm = np.sqrt(rel_n * rel_n + rel_e * rel_e)
-                cand_rn[c], cand_re[c] = (rel_n / norm, rel_e / norm) if norm > _UNIT_EPS else (1.0, 0.0)
-                cand_d[c] = np.inf if j == i else norm
-                cand_pn[c] = positions[b, j, 0]
-                cand_pe[c] = positions[b, j, 1]
+                cand[_CAND_RN, c], cand[_CAND_RE, c], cand[_CAND_D, c] = _vessel_candidate(
+                    p_n, p_e, positions[b, j, 0], positions[b, j, 1], j == i
+                )
+                cand[_CAND_PN, c] = positions[b, j, 0]
+                cand[_CAND_PE, c] = positions[b, j, 1]
             closest_vessel = np.inf
             closest_obstacle = np.inf
             count = 0
             for c in range(num_cand):
-                on = cand_d[c] < safe
-                if set_based and on:
-                    on = cand_rn[c] * nom_n + cand_re[c] * nom_e < 0.0
+                on = _candidate_active(cand[_CAND_D, c], cand[_CAND_RN, c], cand[_CAND_RE, c], nom_n, nom_e, safe, set_based)
+                cand_on[c] = on
                 if on:
                     count += 1
                     if c >= num_obs:
-                        closest_vessel = min(closest_vessel, cand_d[c])
+                        closest_vessel = min(closest_vessel, cand[_CAND_D, c])
                     else:
-                        closest_obstacle = min(closest_obstacle, cand_d[c])
-                    cand_key[c] = cand_d[c]
-                else:
-                    cand_key[c] = np.inf
-            vessels_first = closest_vessel > factor * closest_obstacle
+                        closest_obstacle = min(closest_obstacle, cand[_CAND_D, c])
+            vessels_first = _vessels_first(closest_vessel, closest_obstacle, factor)
             for c in range(num_cand):
-                if cand_key[c] < np.inf:
-                    if not literal:
-                        if c >= num_obs:
-                            cand_key[c] = factor * cand_d[c]
-                    elif (c >= num_obs) != vessels_first:
-                        cand_key[c] = cand_d[c] + _GROUP_OFFSET
-                taken[c] = False
-            # The num_levels smallest keys, ties to the lower index (a stable sort).
+                cand[_CAND_KEY, c] = _priority_key(cand[_CAND_D, c], c >= num_obs, cand_on[c], literal, factor, vessels_first)
+            _k_smallest(cand[_CAND_KEY], num_levels, order)
             chosen = 0
-            for level in range(num_levels):
-                pick = _take_smallest(cand_key, taken)
-                if pick < 0:
-                    active[b, i, level] = False
-                    distance[b, i, level] = np.inf
-                    r_hat[b, i, level, 0] = 0.0
-                    r_hat[b, i, level, 1] = 0.0
-                    point[b, i, level, 0] = p_n
-                    point[b, i, level, 1] = p_e
-                    is_vessel[b, i, level] = False
-                    source[b, i, level] = -1
-                else:
-                    chosen += 1
-                    active[b, i, level] = True
-                    distance[b, i, level] = cand_d[pick]
-                    r_hat[b, i, level, 0] = cand_rn[pick]
-                    r_hat[b, i, level, 1] = cand_re[pick]
-                    point[b, i, level, 0] = cand_pn[pick]
-                    point[b, i, level, 1] = cand_pe[pick]
-                    is_vessel[b, i, level] = pick >= num_obs
-                    source[b, i, level] = pick
-            dropped[b, i] = count - chosen
             worst = 0.0
             for level in range(num_levels):
-                if active[b, i, level]:
-                    worst = max(worst, safe - distance[b, i, level])
+                pick = order[level]
+                on = cand_on[pick]
+                chosen += on
+                active[b, i, level] = on
+                (
+                    distance[b, i, level], r_hat[b, i, level, 0], r_hat[b, i, level, 1], point[b, i, level, 0],
+                    point[b, i, level, 1], is_vessel[b, i, level], source[b, i, level],
+                ) = _task_level(
+                    on, cand[_CAND_D, pick], cand[_CAND_RN, pick], cand[_CAND_RE, pick], cand[_CAND_PN, pick], cand[_CAND_PE, pick], pick >= num_obs, pick,
+                    p_n, p_e,
+                )  # fmt: skip
+                worst = max(worst, _obstacle_task_error(safe, distance[b, i, level], on))
+            dropped[b, i] = count - chosen
             error[b, i] = worst
             # Composition (the elementwise levels of guidance.nsb).
             if not augmented:
                 x_n, x_e = nom_n, nom_e
                 for level in range(num_levels - 1, -1, -1):
                     on = active[b, i, level]
-                    gain = lam_o * (safe - distance[b, i, level]) if on else lam_o * safe
+                    gain = _obstacle_gain(lambda_o, safe, distance[b, i, level], on)
                     x_n, x_e = _sequential(x_n, x_e, r_hat[b, i, level, 0], r_hat[b, i, level, 1], gain, on)
                 velocity[b, i, 0] = x_n
                 velocity[b, i, 1] = x_e
@@ -438,7 +435,7 @@ def _nsb_loop(
                 a_n, a_e, p00, p01, p11 = 0.0, 0.0, 1.0, 0.0, 1.0
                 for level in range(num_levels):
                     on = active[b, i, level]
-                    gain = lam_o * (safe - distance[b, i, level]) if on else lam_o * safe
+                    gain = _obstacle_gain(lambda_o, safe, distance[b, i, level], on)
                     a_n, a_e, p00, p01, p11 = _augmented(
                         a_n, a_e, p00, p01, p11, r_hat[b, i, level, 0], r_hat[b, i, level, 1], gain, on
                     )
@@ -460,181 +457,114 @@ def _nsb_loop(
                 f_n, f_e = _project(null[i, 0], null[i, 1], null[i, 2], v_f[b, i, 0], v_f[b, i, 1])
                 sf_n += f_n
                 sf_e += f_e
-            i00, i01, i11 = _pinv2(s00, s01, s11, 1e-9)
+            i00, i01, i11 = _pinv2(s00, s01, s11)
             c_n, c_e = _project(i00, i01, i11, sf_n, sf_e)
             for i in range(n):
                 f_n, f_e = _project(null[i, 0], null[i, 1], null[i, 2], v_f[b, i, 0], v_f[b, i, 1])
-                cb_n, cb_e = _project(null[i, 0], null[i, 1], null[i, 2], c_n, c_e)
-                vb_n, vb_e = _project(null[i, 0], null[i, 1], null[i, 2], v_b[b, 0], v_b[b, 1])
-                velocity[b, i, 0] = acc[i, 0] + vb_n + f_n - cb_n
-                velocity[b, i, 1] = acc[i, 1] + vb_e + f_e - cb_e
+                velocity[b, i, 0], velocity[b, i, 1] = _augmented_command(
+                    acc[i, 0], acc[i, 1], null[i, 0], null[i, 1], null[i, 2], f_n, f_e, v_b[b, 0], v_b[b, 1], c_n, c_e
+                )
 
 
 _nsb_serial, _nsb_parallel = _loop_pair(_nsb_loop)
 
 
-def nsb_kernel(
-    params: np.ndarray,
-    num_levels: int,
-    positions: np.ndarray,
-    offsets: np.ndarray,
-    sigma_bd: np.ndarray,
-    sigma_dot_bd: np.ndarray,
-    segments: np.ndarray,
-    orientation: np.ndarray,
-    valid: np.ndarray,
-) -> tuple[np.ndarray, ...]:
-    """NSB command and obstacle tasks, compiled (the loops of :func:`~usv_formation_env.guidance.nsb.nsb_velocity`).
-
-    ``params`` = (safe_distance, lambda_b, lambda_f, lambda_o, vessel_priority_factor,
-    literal rule, set-based activation, augmented projection) as a float64 array (flags 0 or 1). Returns (velocity, v_b,
-    v_f, active, distance, r_hat, point, is_vessel, source, dropped, obstacle_error).
-    """
-    batch, n = positions.shape[:2]
-    velocity = np.empty((batch, n, 2))
-    v_b = np.empty((batch, 2))
-    v_f = np.empty((batch, n, 2))
-    active = np.empty((batch, n, num_levels), dtype=np.bool_)
-    distance = np.empty((batch, n, num_levels))
-    r_hat = np.empty((batch, n, num_levels, 2))
-    point = np.empty((batch, n, num_levels, 2))
-    is_vessel = np.empty((batch, n, num_levels), dtype=np.bool_)
-    source = np.empty((batch, n, num_levels), dtype=np.int64)
-    dropped = np.empty((batch, n), dtype=np.int64)
-    error = np.empty((batch, n))
-    loop = _nsb_parallel if batch >= PARALLEL_MIN_BATCH else _nsb_serial
-    loop(
-        positions, offsets, sigma_bd, sigma_dot_bd, segments, orientation, valid, params, num_levels,
-        velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error,
-    )  # fmt: skip
-    return velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error
-
-
 # --------------------------------------------------------------------------- observations
 _heading = _compile(observation.heading_frame)
 _ned_vel = _compile(observation.ned_velocity)
+_own_fields = _compile(observation.own_fields, heading_frame=_heading)
+_vessel_fields = _compile(observation.vessel_fields, heading_frame=_heading, select=_select)
+_obstacle_fields = _compile(observation.obstacle_fields, heading_frame=_heading, select=_select)
+_observed = _compile(observation.observed)
+_VESSEL_WIDTH = observation.VESSEL_FIELDS.width
+_OBSTACLE_WIDTH = observation.OBSTACLE_FIELDS.width
+# Rows of the per-episode vessel work array of _observation_loop (one column per vessel).
+_COS, _SIN, _VEL_N, _VEL_E, _KEY = range(5)
+_VESSEL_ROWS = 5
+
+
+@_jit
+def _put(out, b, i, col, fields, low, high):
+    """Write the values ``fields`` (a tuple) of vessel i of episode b from column ``col`` on, clipped to the bounds, as float32."""
+    for f in range(len(fields)):
+        out[b, i, col + f] = np.float32(min(max(fields[f], low[col + f]), high[col + f]))
 
 
 def _observation_loop(
-    eta, nu, offsets, sigma_bd, sigma_dot_bd, nsb, has_nsb, segments, orientation, valid, k_v, k_o, low, high, out,
+    eta, nu, offsets, sigma_bd, sigma_dot_bd, nsb, has_nsb, segments, orientation, valid, k_v, k_o,
+    vessels_col, obstacles_col, nsb_col, low, high, out,
 ):  # fmt: skip
     batch, n = eta.shape[0], eta.shape[1]
     num_obs = segments.shape[1]
     for b in numba.prange(batch):
-        values = np.zeros(out.shape[2])
-        cos_psi = np.empty(n)
-        sin_psi = np.empty(n)
-        vel_n = np.empty(n)
-        vel_e = np.empty(n)
-        dist = np.empty(n)
-        taken_v = np.zeros(n, dtype=np.bool_)
-        obs_d = np.empty(num_obs)
-        obs_pn = np.empty(num_obs)
-        obs_pe = np.empty(num_obs)
-        taken_o = np.zeros(num_obs, dtype=np.bool_)
-        mean_n = 0.0
-        mean_e = 0.0
+        ves = np.empty((_VESSEL_ROWS, n))
+        cand = np.empty((_CAND_ROWS, num_obs))
+        order = np.empty(max(n, num_obs), dtype=np.int64)
+        mean_n, mean_e = _fleet_mean(eta, b)
         for i in range(n):
-            mean_n += eta[b, i, 0]
-            mean_e += eta[b, i, 1]
-            cos_psi[i] = np.cos(eta[b, i, 2])
-            sin_psi[i] = np.sin(eta[b, i, 2])
-            vel_n[i], vel_e[i] = _ned_vel(cos_psi[i], sin_psi[i], nu[b, i, 0], nu[b, i, 1])
-        mean_n /= n
-        mean_e /= n
+            ves[_COS, i] = np.cos(eta[b, i, 2])
+            ves[_SIN, i] = np.sin(eta[b, i, 2])
+            ves[_VEL_N, i], ves[_VEL_E, i] = _ned_vel(ves[_COS, i], ves[_SIN, i], nu[b, i, 0], nu[b, i, 1])
         for i in range(n):
-            c = cos_psi[i]
-            s = sin_psi[i]
+            c = ves[_COS, i]
+            s = ves[_SIN, i]
             p_n = eta[b, i, 0]
             p_e = eta[b, i, 1]
-            values[0] = nu[b, i, 0]
-            values[1] = nu[b, i, 1]
-            values[2] = nu[b, i, 2]
-            values[3] = c
-            values[4] = s
-            values[5], values[6] = _heading(c, s, mean_n + offsets[b, i, 0] - p_n, mean_e + offsets[b, i, 1] - p_e)
-            values[7], values[8] = _heading(c, s, sigma_bd[b, 0] - mean_n, sigma_bd[b, 1] - mean_e)
-            values[9], values[10] = _heading(c, s, sigma_dot_bd[b, 0], sigma_dot_bd[b, 1])
-            col = 11
-            # The k_v nearest other vessels, ties to the lower index (a stable sort).
+            own = _own_fields(
+                nu[b, i, 0], nu[b, i, 1], nu[b, i, 2], c, s, mean_n + offsets[b, i, 0] - p_n,
+                mean_e + offsets[b, i, 1] - p_e, sigma_bd[b, 0] - mean_n, sigma_bd[b, 1] - mean_e,
+                sigma_dot_bd[b, 0], sigma_dot_bd[b, 1],
+            )  # fmt: skip
+            _put(out, b, i, 0, own, low, high)
+            # The k_v nearest other vessels (squared distance as the sort key), as the numpy builder selects them.
             for j in range(n):
                 d_n = eta[b, j, 0] - p_n
                 d_e = eta[b, j, 1] - p_e
-                dist[j] = np.inf if j == i else d_n * d_n + d_e * d_e  # squared: a sort key
-                taken_v[j] = False
-            for _ in range(k_v):
-                pick = _take_smallest(dist, taken_v)  # -1 once the n - 1 others are taken
-                if pick >= 0:
-                    values[col], values[col + 1] = _heading(c, s, eta[b, pick, 0] - p_n, eta[b, pick, 1] - p_e)
-                    values[col + 2], values[col + 3] = _heading(c, s, vel_n[pick] - vel_n[i], vel_e[pick] - vel_e[i])
-                    values[col + 4] = 1.0
-                else:
-                    for f in range(5):
-                        values[col + f] = 0.0
-                col += 5
-            # The k_o nearest obstacles: closest point of each, as closest_obstacle_points finds it.
-            for o in range(num_obs):
-                off_n, off_e, inside = _obstacle_offset(p_n, p_e, segments, orientation, b, o)
-                norm = np.sqrt(off_n * off_n + off_e * off_e)
-                obs_d[o] = (-norm if inside else norm) if valid[b, o] else np.inf
-                obs_pn[o] = p_n - off_n
-                obs_pe[o] = p_e - off_e
-                taken_o[o] = False
-            for _ in range(k_o):
-                pick = _take_smallest(obs_d, taken_o)  # -1 for a missing or invalid (inf) obstacle
-                if pick >= 0:
-                    values[col], values[col + 1] = _heading(c, s, obs_pn[pick] - p_n, obs_pe[pick] - p_e)
-                    values[col + 2] = 1.0
-                else:
-                    for f in range(3):
-                        values[col + f] = 0.0
-                col += 3
+                ves[_KEY, j] = np.inf if j == i else d_n * d_n + d_e * d_e
+            count = _k_smallest(ves[_KEY], k_v, order)
+            for slot in range(k_v):
+                chosen = slot < count
+                pick = order[slot] if chosen else i
+                near = _vessel_fields(
+                    c, s, eta[b, pick, 0] - p_n, eta[b, pick, 1] - p_e, ves[_VEL_N, pick] - ves[_VEL_N, i],
+                    ves[_VEL_E, pick] - ves[_VEL_E, i], chosen and _observed(ves[_KEY, pick]),
+                )  # fmt: skip
+                _put(out, b, i, vessels_col + slot * _VESSEL_WIDTH, near, low, high)
+            # The k_o nearest obstacles by signed distance, from the candidates of the NSB loop.
+            _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand)
+            count = _k_smallest(cand[_CAND_D], k_o, order)
+            for slot in range(k_o):
+                chosen = slot < count
+                pick = order[slot] if chosen else 0
+                rel_n = cand[_CAND_PN, pick] - p_n if chosen else 0.0
+                rel_e = cand[_CAND_PE, pick] - p_e if chosen else 0.0
+                near = _obstacle_fields(c, s, rel_n, rel_e, chosen and _observed(cand[_CAND_D, pick]))
+                _put(out, b, i, obstacles_col + slot * _OBSTACLE_WIDTH, near, low, high)
             if has_nsb:
-                values[col], values[col + 1] = _heading(c, s, nsb[b, i, 0], nsb[b, i, 1])
-            for f in range(out.shape[2]):
-                out[b, i, f] = np.float32(min(max(values[f], low[f]), high[f]))
+                _put(out, b, i, nsb_col, _heading(c, s, nsb[b, i, 0], nsb[b, i, 1]), low, high)
 
 
 _observation_serial, _observation_parallel = _loop_pair(_observation_loop)
 
 
-def observation_kernel(layout, env, field, state, sigma_bd, sigma_dot_bd, nsb_velocity) -> np.ndarray:
-    """:func:`~usv_formation_env.observation.build_observations`, compiled: float32 (B, n, layout.size)."""
-    eta = state.eta
-    batch, n = eta.shape[:2]
-    out = np.empty((batch, n, layout.size), dtype=np.float32)
-    has_nsb = nsb_velocity is not None
-    nsb = np.ascontiguousarray(nsb_velocity) if has_nsb else np.zeros((batch, n, 2))
-    loop = _observation_parallel if batch >= PARALLEL_MIN_BATCH else _observation_serial
-    loop(
-        np.ascontiguousarray(eta), np.ascontiguousarray(state.nu), np.ascontiguousarray(state.offsets),
-        np.ascontiguousarray(sigma_bd), np.ascontiguousarray(sigma_dot_bd), nsb, has_nsb,
-        field.segments, field.orientation, field.valid, env.k_nearest_vessels, env.k_nearest_obstacles,
-        layout.low, layout.high, out,
-    )  # fmt: skip
-    return out
-
-
 # --------------------------------------------------------------------------- reward and tally
 _effort = _compile(metrics.vessel_effort)
 _shortfall = _compile(metrics.clearance_shortfall)
+_vessels_touch = _compile(metrics.vessels_in_contact)
+_obstacle_touch = _compile(metrics.touches_obstacle)
+_onset = _compile(metrics.contact_onset)
+_tally_step = _compile(metrics.tally_step)
 
 
 def _score_loop(
-    positions, offsets, sigma_bd, tau_ms, min_ves, min_obs, weights, safe, hull,
+    positions, offsets, sigma_bd, tau_ms, min_ves, min_obs, safe, hull,
     prev_vessel, prev_obstacle, collisions, violations, min_clearance, effort_sum,
-    fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort, terms, reward, onsets,
+    fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort,
 ):  # fmt: skip
     batch, n = positions.shape[0], positions.shape[1]
     num_obs = min_obs.shape[2]
     for b in numba.prange(batch):
-        mean_n = 0.0
-        mean_e = 0.0
-        for i in range(n):
-            mean_n += positions[b, i, 0]
-            mean_e += positions[b, i, 1]
-        mean_n /= n
-        mean_e /= n
+        mean_n, mean_e = _fleet_mean(positions, b)
         sq = 0.0
         short = 0.0
         eff = 0.0
@@ -642,116 +572,148 @@ def _score_loop(
         count = 0
         onset = 0
         for i in range(n):
-            e_n = offsets[b, i, 0] - (positions[b, i, 0] - mean_n)
-            e_e = offsets[b, i, 1] - (positions[b, i, 1] - mean_e)
+            e_n = _slot_error(offsets[b, i, 0], positions[b, i, 0], mean_n)
+            e_e = _slot_error(offsets[b, i, 1], positions[b, i, 1], mean_e)
             sq += e_n * e_n + e_e * e_e
             c = np.inf
             for j in range(n):
                 c = min(c, min_ves[b, i, j])
-                touch = j > i and min_ves[b, i, j] < 2.0 * hull
+                touch = j > i and _vessels_touch(min_ves[b, i, j], hull)
                 vessel_contact[b, i, j] = touch
-                if touch:
-                    count += 1
-                    if not prev_vessel[b, i, j]:
-                        onset += 1
+                count += touch
+                onset += _onset(touch, prev_vessel[b, i, j])
             for o in range(num_obs):
                 c = min(c, min_obs[b, i, o])
-                touch = min_obs[b, i, o] < hull
+                touch = _obstacle_touch(min_obs[b, i, o], hull)
                 obstacle_contact[b, i, o] = touch
-                if touch:
-                    count += 1
-                    if not prev_obstacle[b, i, o]:
-                        onset += 1
+                count += touch
+                onset += _onset(touch, prev_obstacle[b, i, o])
             clearance[b, i] = c
             fleet_clearance = min(fleet_clearance, c)
             short += _shortfall(c, safe)
             eff += _effort(tau_ms[b, i, 0], tau_ms[b, i, 1])
         fe[b] = np.sqrt(sq / n)
-        d_n = sigma_bd[b, 0] - mean_n
-        d_e = sigma_bd[b, 1] - mean_e
-        be[b] = np.sqrt(d_n * d_n + d_e * d_e)
+        be[b] = _hypot(sigma_bd[b, 0] - mean_n, sigma_bd[b, 1] - mean_e)
         violation[b] = short / n
         effort[b] = eff / n
         contacts[b] = count
-        onsets[b] = onset
-        terms[0, b] = -weights[0] * fe[b]
-        terms[1, b] = -weights[1] * be[b]
-        terms[2, b] = -weights[2] * violation[b]
-        terms[3, b] = -weights[3] * float(count)
-        terms[4, b] = -weights[4] * effort[b]
-        total = 0.0
-        for k in range(5):
-            total = total + terms[k, b]
-        reward[b] = total
-        collisions[b] += onset
-        if fleet_clearance < safe:
-            violations[b] += 1
-        min_clearance[b] = min(min_clearance[b], fleet_clearance)
-        effort_sum[b] += effort[b]
+        collisions[b], violations[b], min_clearance[b], effort_sum[b] = _tally_step(
+            collisions[b], violations[b], min_clearance[b], effort_sum[b], onset, fleet_clearance, safe, effort[b]
+        )
 
 
 _score_serial, _score_parallel = _loop_pair(_score_loop)
 
 
-@functools.lru_cache(maxsize=64)
-def _reward_weights(weights) -> np.ndarray:
-    return np.array(
-        [
-            weights.formation_error,
-            weights.barycenter_error,
-            weights.clearance_violation,
-            weights.collision,
-            weights.control_effort,
-        ]
-    )
+def _loop(pair: tuple[Callable, Callable], batch: int) -> Callable:
+    """The serial or the parallel version of a loop, by batch size."""
+    return pair[1] if batch >= PARALLEL_MIN_BATCH else pair[0]
 
 
-def score_kernel(config, state, record, sigma_bd, tally):
-    """:func:`~usv_formation_env.reward.score_step`, compiled: (RewardOutput, EpisodeTally)."""
-    positions = np.ascontiguousarray(state.eta[..., :2])
-    batch, n = positions.shape[:2]
-    num_obs = record.min_obstacle_distance.shape[2]
-    if tally.obstacle_contact.shape[2] != num_obs:
-        raise ValueError(f"tally has {tally.obstacle_contact.shape[2]} obstacle slots, the step record {num_obs}")
-    rows = np.empty((10, batch))  # fe, be, violation, effort, reward, then the five terms
-    counts = np.empty((2, batch), dtype=np.int64)  # contacts, onsets
-    clearance = np.empty((batch, n))
-    vessel_contact = np.empty((batch, n, n), dtype=np.bool_)
-    obstacle_contact = np.empty((batch, n, num_obs), dtype=np.bool_)
-    collisions = tally.collisions.copy()
-    violations = tally.clearance_violations.copy()
-    min_clearance = tally.min_clearance_m.copy()
-    effort_sum = tally.control_effort_sum.copy()
-    fe, be, violation, effort, reward = rows[0], rows[1], rows[2], rows[3], rows[4]
-    terms = rows[5:]
-    loop = _score_parallel if batch >= PARALLEL_MIN_BATCH else _score_serial
-    loop(
-        positions, np.ascontiguousarray(state.offsets), np.ascontiguousarray(sigma_bd), record.tau_mean_square,
-        record.min_vessel_distance, record.min_obstacle_distance, _reward_weights(config.reward),
-        config.guidance.safe_distance, config.vessel.hull_radius, tally.vessel_contact, tally.obstacle_contact,
-        collisions, violations, min_clearance, effort_sum,
-        fe, be, clearance, violation, vessel_contact, obstacle_contact, counts[0], effort, terms, reward, counts[1],
-    )  # fmt: skip
-    out = RewardOutput(
-        reward=reward,
-        terms=dict(zip(REWARD_TERMS, terms)),
-        cost=counts[0].astype(float),
-        formation_error_m=fe,
-        barycenter_error_m=be,
-        clearance_m=clearance,
-        clearance_violation=violation,
-        vessel_contact=vessel_contact,
-        obstacle_contact=obstacle_contact,
-        control_effort=effort,
-        contacts=counts[0],
-    )
-    new_tally = EpisodeTally(
-        steps=tally.steps + 1,
-        collisions=collisions,
-        clearance_violations=violations,
-        min_clearance_m=min_clearance,
-        control_effort_sum=effort_sum,
-        vessel_contact=vessel_contact,
-        obstacle_contact=obstacle_contact,
-    )
-    return out, new_tally
+class NumbaBackend(NumpyBackend):
+    """The step compiled: the interface of :class:`~usv_formation_env.backend.NumpyBackend` over the loops above.
+
+    Every array handed to a loop is C-contiguous float64 (bool for flags); the loops write
+    their outputs into arrays allocated here.
+    """
+
+    name = "numba"
+
+    def __init__(self, config) -> None:
+        super().__init__(config)
+        self._coefficients = np.array(self.model.coefficients, dtype=float)
+        self._gains = np.array(control.controller_gains(config.controller), dtype=float)
+        self._nsb_params = np.array(nsb.NsbParameters.from_config(config.guidance), dtype=float)
+
+    def advance(self, state, command, thrust, current, field):
+        sim = self.config.simulation
+        eta, nu = np.array(state.eta, order="C"), np.array(state.nu, order="C")
+        ctrl = state.controller
+        surge, yaw, course = (
+            np.array(x, dtype=float, order="C") for x in (ctrl.surge_integral, ctrl.yaw_integral, ctrl.course_command)
+        )
+        batch, n = eta.shape[:2]
+        tau_sq = np.empty((batch, n, 2))  # the loop writes every entry
+        min_ves = np.empty((batch, n, n))
+        min_obs = np.empty((batch, n, field.num_obstacles))
+        _loop((_serial, _parallel), batch)(
+            eta, nu, surge, yaw, course, np.ascontiguousarray(command), thrust, self._coefficients, self._gains,
+            np.ascontiguousarray(current), np.ascontiguousarray(field.segments), np.ascontiguousarray(field.orientation),
+            np.ascontiguousarray(field.valid), sim.control_steps_per_guidance, sim.physics_steps_per_control, sim.dt,
+            sim.control_dt, tau_sq, min_ves, min_obs,
+        )  # fmt: skip
+        if not thrust:
+            ctrl = control.ControllerState(surge_integral=surge, yaw_integral=yaw, course_command=course)
+        return eta, nu, ctrl, tau_sq, min_ves, min_obs
+
+    def nsb(self, state, sigma_bd, sigma_dot_bd, field):
+        positions, offsets = state.positions, state.offsets
+        batch, n = positions.shape[:2]
+        num_levels = min(self.config.guidance.max_obstacle_tasks, field.num_obstacles + n)
+        velocity = np.empty((batch, n, 2))
+        v_b = np.empty((batch, 2))
+        v_f = np.empty((batch, n, 2))
+        active = np.empty((batch, n, num_levels), dtype=np.bool_)
+        distance = np.empty((batch, n, num_levels))
+        r_hat = np.empty((batch, n, num_levels, 2))
+        point = np.empty((batch, n, num_levels, 2))
+        is_vessel = np.empty((batch, n, num_levels), dtype=np.bool_)
+        source = np.empty((batch, n, num_levels), dtype=np.int64)
+        dropped = np.empty((batch, n), dtype=np.int64)
+        error = np.empty((batch, n))
+        _loop((_nsb_serial, _nsb_parallel), batch)(
+            np.ascontiguousarray(positions), np.ascontiguousarray(offsets), sigma_bd, sigma_dot_bd,
+            np.ascontiguousarray(field.segments), np.ascontiguousarray(field.orientation), np.ascontiguousarray(field.valid),
+            self._nsb_params, num_levels, velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped,
+            error,
+        )  # fmt: skip
+        tasks = nsb.ObstacleTasks(
+            active=active, distance=distance, r_hat=r_hat, point=point, is_vessel=is_vessel, source=source, dropped=dropped
+        )
+        return nsb.GuidanceOutput(
+            velocity=velocity, barycenter_velocity=v_b, formation_velocity=v_f, obstacle_tasks=tasks, obstacle_error=error
+        )
+
+    def observations(self, layout, state, sigma_bd, sigma_dot_bd, field, nsb_velocity):
+        env = self.config.env
+        cols = observation.check_layout(layout, env, nsb_velocity)
+        eta = state.eta
+        batch, n = eta.shape[:2]
+        out = np.empty((batch, n, layout.size), dtype=np.float32)
+        has_nsb = nsb_velocity is not None
+        nsb_command = np.ascontiguousarray(nsb_velocity) if has_nsb else np.zeros((batch, n, 2))
+        _loop((_observation_serial, _observation_parallel), batch)(
+            np.ascontiguousarray(eta), np.ascontiguousarray(state.nu), np.ascontiguousarray(state.offsets),
+            np.ascontiguousarray(sigma_bd), np.ascontiguousarray(sigma_dot_bd), nsb_command, has_nsb,
+            field.segments, field.orientation, field.valid, env.k_nearest_vessels, env.k_nearest_obstacles,
+            cols.vessels, cols.obstacles, cols.nsb, layout.low, layout.high, out,
+        )  # fmt: skip
+        return out
+
+    def score(self, state, record, sigma_bd, tally):
+        config = self.config
+        positions = np.ascontiguousarray(state.eta[..., :2])
+        batch, n = positions.shape[:2]
+        num_obs = record.min_obstacle_distance.shape[2]
+        if tally.obstacle_contact.shape[2] != num_obs:
+            raise ValueError(f"tally has {tally.obstacle_contact.shape[2]} obstacle slots, the step record {num_obs}")
+        rows = np.empty((4, batch))
+        fe, be, violation, effort = rows
+        contacts = np.empty(batch, dtype=np.int64)
+        clearance = np.empty((batch, n))
+        vessel_contact = np.empty((batch, n, n), dtype=np.bool_)
+        obstacle_contact = np.empty((batch, n, num_obs), dtype=np.bool_)
+        totals = (
+            tally.collisions.copy(), tally.clearance_violations.copy(), tally.min_clearance_m.copy(),
+            tally.control_effort_sum.copy(),
+        )  # fmt: skip
+        _loop((_score_serial, _score_parallel), batch)(
+            positions, np.ascontiguousarray(state.offsets), np.ascontiguousarray(sigma_bd), record.tau_mean_square,
+            record.min_vessel_distance, record.min_obstacle_distance, config.guidance.safe_distance,
+            config.vessel.hull_radius, tally.vessel_contact, tally.obstacle_contact, *totals,
+            fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort,
+        )  # fmt: skip
+        out = reward.reward_output(
+            config.reward, fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort
+        )
+        return out, tally.after_step(totals, vessel_contact, obstacle_contact)
