@@ -193,14 +193,13 @@ def _pettingzoo_workload(policy: str = "random", n_vessels: int = N_AGENTS, over
     import usv_formation_env as usv
     from baselines import NSBPolicy
 
-    set_overrides = overrides
     mission: dict[str, Any] = {}
     if n_vessels != N_AGENTS:
         base = usv.make_config(SCENARIO)
         size = max(base.formation.size, 1.2 * n_vessels * base.guidance.safe_distance / (2 * math.pi))
         spread = max(base.initial.spread, base.initial.spread * math.sqrt(n_vessels / N_AGENTS))
         mission = {"n_vessels": n_vessels, "formation": {"size": size}, "config": {"initial": {"spread": spread}}}
-    env = usv.parallel_env(**_env_arguments(set_overrides, **mission), action_mode="velocity")
+    env = usv.parallel_env(**_env_arguments(overrides, **mission), action_mode="velocity")
     rng = np.random.default_rng(0)
     agents = env.possible_agents
 
