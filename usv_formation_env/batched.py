@@ -197,8 +197,8 @@ def check_action_array(actions: Any, shape: tuple[int, ...], subject: str, name:
     if raw.shape != shape:
         raise ValueError(f"{subject} has shape {raw.shape}: expected {shape_text}")
     value = raw.astype(np.float32, copy=False)
-    inside = (value >= np.float32(-1.0)) & (value <= np.float32(1.0))  # False for NaN too
-    if not inside.all():
+    if not (value.min() >= -1.0 and value.max() <= 1.0):  # a NaN makes both reductions NaN
+        inside = (value >= np.float32(-1.0)) & (value <= np.float32(1.0))  # False for NaN too
         index = tuple(int(k) for k in np.argwhere(~inside.all(axis=-1))[0])
         where = f"{name}[{', '.join(map(str, index))}]" if index else name
         if not np.all(np.isfinite(value[index])):

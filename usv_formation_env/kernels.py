@@ -23,8 +23,8 @@ work arrays and the sums over vessels; every formula is the one of its module:
   :func:`~usv_formation_env.observation.observation_offsets`, the nearest ones chosen by
   the same ``_k_smallest`` over the same candidates as the NSB loop;
 - ``_score_loop``: the contact rule, onset, shortfall, effort and tally step of
-  :mod:`usv_formation_env.metrics`; the weighting of the terms is
-  :func:`~usv_formation_env.reward.reward_output`, run in numpy on the loop's outputs.
+  :mod:`usv_formation_env.metrics` and the weighted terms of
+  :func:`~usv_formation_env.reward.weighted_terms`.
 
 Two pieces are written as loops here because numpy writes them as array reductions:
 the closest segment of an obstacle (``_obstacle_offset``, the ``argmin`` of
@@ -554,12 +554,13 @@ _vessels_touch = _compile(metrics.vessels_in_contact)
 _obstacle_touch = _compile(metrics.touches_obstacle)
 _onset = _compile(metrics.contact_onset)
 _tally_step = _compile(metrics.tally_step)
+_weighted_terms = _compile(reward.weighted_terms)
 
 
 def _score_loop(
-    positions, offsets, sigma_bd, tau_ms, min_ves, min_obs, safe, hull,
+    positions, offsets, sigma_bd, tau_ms, min_ves, min_obs, safe, hull, weights,
     prev_vessel, prev_obstacle, collisions, violations, min_clearance, effort_sum,
-    fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort,
+    fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort, terms, rewards,
 ):  # fmt: skip
     batch, n = positions.shape[0], positions.shape[1]
     num_obs = min_obs.shape[2]
@@ -597,6 +598,10 @@ def _score_loop(
         violation[b] = short / n
         effort[b] = eff / n
         contacts[b] = count
+        weighted = _weighted_terms(weights, fe[b], be[b], violation[b], float(count), effort[b])
+        for k in range(terms.shape[0]):
+            terms[k, b] = weighted[k]
+        rewards[b] = weighted[terms.shape[0]]
         collisions[b], violations[b], min_clearance[b], effort_sum[b] = _tally_step(
             collisions[b], violations[b], min_clearance[b], effort_sum[b], onset, fleet_clearance, safe, effort[b]
         )
@@ -624,6 +629,8 @@ class NumbaBackend(NumpyBackend):
         self._coefficients = np.array(self.model.coefficients, dtype=float)
         self._gains = np.array(control.controller_gains(config.controller), dtype=float)
         self._nsb_params = np.array(nsb.NsbParameters.from_config(config.guidance), dtype=float)
+        self._term_weights = reward.term_weights(config.reward)
+        self._checked_layout: tuple = (None, None, None)
 
     def advance(self, state, command, thrust, current, field):
         sim = self.config.simulation
@@ -676,11 +683,13 @@ class NumbaBackend(NumpyBackend):
 
     def observations(self, layout, state, sigma_bd, sigma_dot_bd, field, nsb_velocity):
         env = self.config.env
-        cols = observation.check_layout(layout, env, nsb_velocity)
+        has_nsb = nsb_velocity is not None
+        if self._checked_layout[0] is not layout or self._checked_layout[1] != has_nsb:  # checked once per layout
+            self._checked_layout = (layout, has_nsb, observation.check_layout(layout, env, nsb_velocity))
+        cols = self._checked_layout[2]
         eta = state.eta
         batch, n = eta.shape[:2]
         out = np.empty((batch, n, layout.size), dtype=np.float32)
-        has_nsb = nsb_velocity is not None
         nsb_command = np.ascontiguousarray(nsb_velocity) if has_nsb else np.zeros((batch, n, 2))
         _loop((_observation_serial, _observation_parallel), batch)(
             np.ascontiguousarray(eta), np.ascontiguousarray(state.nu), np.ascontiguousarray(state.offsets),
@@ -699,6 +708,8 @@ class NumbaBackend(NumpyBackend):
             raise ValueError(f"tally has {tally.obstacle_contact.shape[2]} obstacle slots, the step record {num_obs}")
         rows = np.empty((4, batch))
         fe, be, violation, effort = rows
+        terms = np.empty((len(reward.REWARD_TERMS), batch))
+        rewards = np.empty(batch)
         contacts = np.empty(batch, dtype=np.int64)
         clearance = np.empty((batch, n))
         vessel_contact = np.empty((batch, n, n), dtype=np.bool_)
@@ -710,10 +721,11 @@ class NumbaBackend(NumpyBackend):
         _loop((_score_serial, _score_parallel), batch)(
             positions, np.ascontiguousarray(state.offsets), np.ascontiguousarray(sigma_bd), record.tau_mean_square,
             record.min_vessel_distance, record.min_obstacle_distance, config.guidance.safe_distance,
-            config.vessel.hull_radius, tally.vessel_contact, tally.obstacle_contact, *totals,
-            fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort,
+            config.vessel.hull_radius, self._term_weights, tally.vessel_contact, tally.obstacle_contact, *totals,
+            fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort, terms, rewards,
         )  # fmt: skip
         out = reward.reward_output(
-            config.reward, fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort
-        )
+            config.reward, fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort,
+            weighted=(terms, rewards),
+        )  # fmt: skip
         return out, tally.after_step(totals, vessel_contact, obstacle_contact)

@@ -50,7 +50,7 @@ from .metrics import (
 )
 from .state import FleetState, StepRecord
 
-__all__ = ["REWARD_TERMS", "RewardOutput", "reward_output", "score_step", "team_reward"]
+__all__ = ["REWARD_TERMS", "RewardOutput", "reward_output", "score_step", "team_reward", "term_weights", "weighted_terms"]
 
 REWARD_TERMS = ("formation_error", "barycenter_error", "clearance_violation", "collision", "control_effort")
 """Names of the reward terms, in the order they are summed."""
@@ -111,6 +111,31 @@ def team_reward(config: FleetConfig, state: FleetState, record: StepRecord, sigm
     return reward_output(config.reward, fe, be, clearance, violation, vessel_contact, obstacle_contact, count, effort)
 
 
+def term_weights(weights: RewardConfig) -> np.ndarray:
+    """The weights of :data:`REWARD_TERMS`, in that order, (K,): the field of ``weights`` named after each term."""
+    return np.array([getattr(weights, name) for name in REWARD_TERMS], dtype=float)
+
+
+def weighted_terms(weights, formation_error, barycenter_error, clearance_violation, collision, control_effort):
+    """The signed terms ``-w_k * q_k`` of :data:`REWARD_TERMS` and the reward, their sum in that order.
+
+    Elementwise: numpy broadcasts it over a batch and the compiled score loop calls it
+    with scalars. The parameters after ``weights`` are the quantities of the terms, named
+    and ordered as :data:`REWARD_TERMS` (a test holds the names); ``weights`` is
+    :func:`term_weights`.
+
+    Returns:
+        A flat tuple of K + 1 values shaped like the quantities: the K signed terms, then
+        the reward (flat, as numba's parallel loops cannot unpack a nested tuple).
+    """
+    t0 = -weights[0] * formation_error
+    t1 = -weights[1] * barycenter_error
+    t2 = -weights[2] * clearance_violation
+    t3 = -weights[3] * collision
+    t4 = -weights[4] * control_effort
+    return t0, t1, t2, t3, t4, ((((0.0 + t0) + t1) + t2) + t3) + t4
+
+
 def reward_output(
     weights: RewardConfig,
     formation_error_m: np.ndarray,
@@ -121,31 +146,30 @@ def reward_output(
     obstacle_contact: np.ndarray,
     contacts: np.ndarray,
     effort: np.ndarray,
+    weighted: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> RewardOutput:
     """The weighted terms, their sum and the cost from a step's quantities (see :class:`RewardOutput`).
 
     Each term of :data:`REWARD_TERMS` is weighted by the field of the same name of
-    ``weights`` and the terms are summed in that order.
+    ``weights`` and the terms are summed in that order (:func:`weighted_terms`).
+    ``weighted``: the terms (K, B) and the reward (B,) that :func:`weighted_terms` gives
+    for these quantities, when the caller has computed them already (the compiled score
+    loop does).
     """
     cost = contacts.astype(float)
-    quantity = {
-        "formation_error": formation_error_m,
-        "barycenter_error": barycenter_error_m,
-        "clearance_violation": clearance_violation,
-        "collision": cost,
-        "control_effort": effort,
-    }
-    terms = {name: -getattr(weights, name) * quantity[name] for name in REWARD_TERMS}
-    reward = np.zeros_like(formation_error_m)
-    for name in REWARD_TERMS:
-        reward = reward + terms[name]
+    if weighted is None:
+        *terms, reward = weighted_terms(
+            term_weights(weights), formation_error_m, barycenter_error_m, clearance_violation, cost, effort
+        )
+    else:
+        terms, reward = weighted
     return RewardOutput(
         reward=reward,
-        terms=terms,
         cost=cost,
         formation_error_m=formation_error_m,
         barycenter_error_m=barycenter_error_m,
         clearance_m=clearance_m,
+        terms=dict(zip(REWARD_TERMS, terms, strict=True)),
         clearance_violation=clearance_violation,
         vessel_contact=vessel_contact,
         obstacle_contact=obstacle_contact,

@@ -271,8 +271,10 @@ class FleetSimulation:
             raise ValueError(f"command has shape {command.shape}, expected {expected}")
         world = self.world
         eta, nu, ctrl, tau_sq, min_ves, min_obs = self.backend.advance(state, command, thrust, world.current, world.obstacles)
-        time = state.time + self.config.simulation.guidance_dt
-        new_state = replace(state, time=time, eta=eta, nu=nu, controller=ctrl)
+        new_state = FleetState(
+            time=state.time + self.config.simulation.guidance_dt, eta=eta, nu=nu, controller=ctrl, offsets=state.offsets,
+            formation_angle=state.formation_angle, assignment_time=state.assignment_time,
+        )  # fmt: skip
         n_ctrl = self.config.simulation.control_steps_per_guidance
         period = self.config.guidance.reassign_period
         if period > 0.0:

@@ -118,3 +118,16 @@ def test_collision_terminates_when_configured():
     _, _, terms, truncs, _ = env.step({a: np.zeros(2, np.float32) for a in env.agents})
     assert all(terms.values()) and not any(truncs.values())
     assert env.agents == []
+
+
+def test_weighted_terms_take_the_quantities_in_reward_terms_order():
+    from usv_formation_env.reward import term_weights, weighted_terms
+
+    assert tuple(inspect.signature(weighted_terms).parameters)[1:] == REWARD_TERMS
+    cfg = usv.make_config("paper2006")
+    weights = term_weights(cfg.reward)
+    assert weights.tolist() == [getattr(cfg.reward, name) for name in REWARD_TERMS]
+    quantities = [np.linspace(0.0, 3.0, 4) + k for k in range(5)]
+    *terms, total = weighted_terms(weights, *quantities)
+    assert all(np.array_equal(t, -w * q) for t, w, q in zip(terms, weights, quantities, strict=True))
+    assert np.array_equal(total, sum(terms))
