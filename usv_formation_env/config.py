@@ -262,6 +262,12 @@ class GuidanceConfig:
             summed squared slot distance by more than this fraction. Ours.
         rotation_samples: headings tried per symmetry sector by the slot assignment
             of a circle (refined in closed form afterwards). Ours.
+        max_speed: limit on the speed of each vessel's composed command, m/s; None
+            (default, the paper's) leaves the guidance unbounded. With a limit the
+            tasks give way in reverse priority: the obstacle tasks' component is kept
+            whole where it fits, then the barycenter's (projected into the obstacle
+            null space), and the formation's is scaled into what is left
+            (:mod:`usv_formation_env.guidance.saturation`). Ours.
     """
 
     safe_distance: float = 15.0
@@ -276,9 +282,13 @@ class GuidanceConfig:
     reassign_period: float = 2.0
     reassign_hysteresis: float = 0.25
     rotation_samples: int = 12
+    max_speed: float | None = None
 
     def __post_init__(self) -> None:
         owner = "GuidanceConfig"
+        if self.max_speed is not None:
+            _positive(owner, "max_speed", self.max_speed)
+            object.__setattr__(self, "max_speed", float(self.max_speed))
         for name in ("safe_distance", "lambda_b", "lambda_f", "lambda_o", "vessel_priority_factor"):
             _positive(owner, name, getattr(self, name))
         _non_negative(owner, "reassign_period", self.reassign_period)

@@ -60,7 +60,7 @@ from numba.np.unsafe.ndarray import to_fixed_tuple
 from . import control, dynamics, geometry, metrics, observation, obstacles, reward, vecmath
 from .backend import NumpyBackend
 from .config import ControllerConfig, VesselConfig
-from .guidance import nsb
+from .guidance import nsb, saturation
 
 __all__ = ["PARALLEL_MIN_BATCH", "NumbaBackend"]
 
@@ -87,7 +87,19 @@ def source_fingerprint(files: Iterable[Path]) -> str:
 
 INLINED_SOURCES = tuple(
     Path(module.__file__)
-    for module in (sys.modules[__name__], control, dynamics, geometry, metrics, nsb, observation, obstacles, reward, vecmath)
+    for module in (
+        sys.modules[__name__],
+        control,
+        dynamics,
+        geometry,
+        metrics,
+        nsb,
+        observation,
+        obstacles,
+        reward,
+        saturation,
+        vecmath,
+    )
 )
 """This module and every module whose functions the compiled loops inline."""
 SOURCE_FINGERPRINT = source_fingerprint(INLINED_SOURCES)
@@ -173,7 +185,11 @@ def _obstacle_offset(p_n, p_e, segments, orientation, b, o):
 
 _sequential = _compile(nsb.sequential_level, select=_select)
 _augmented = _compile(nsb.augmented_level, select=_select, project=_project)
-_augmented_command = _compile(nsb.augmented_command, project=_project)
+_augmented_projections = _compile(nsb.augmented_projections, project=_project)
+_augmented_command = _compile(nsb.augmented_command, augmented_projections=_augmented_projections)
+_fit_scale = _compile(saturation.fit_scale, select=_select)
+_add_within_limit = _compile(saturation.add_within_limit, select=_select, fit_scale=_fit_scale)
+_keep_if_fits = _compile(saturation.keep_if_fits, select=_select)
 _pinv2 = _compile(geometry.pinv_sym2_entries, select=_select)
 _unit = _compile(geometry.unit_entries, select=_select)
 _barycenter_task = _compile(nsb.barycenter_task_velocity)
@@ -252,11 +268,11 @@ def _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand):
 NUM_COEFFICIENTS = len(dynamics.VesselModel.from_config(VesselConfig()).coefficients)
 NUM_GAINS = len(control.controller_gains(ControllerConfig()))
 # Positions of the NsbParameters fields in its array (a namedtuple cannot be built inside a parallel loop).
-_SAFE_DISTANCE, _LAMBDA_B, _LAMBDA_F, _LAMBDA_O, _PRIORITY_FACTOR, _LITERAL_RULE, _SET_BASED, _AUGMENTED = (
+_SAFE_DISTANCE, _LAMBDA_B, _LAMBDA_F, _LAMBDA_O, _PRIORITY_FACTOR, _LITERAL_RULE, _SET_BASED, _AUGMENTED, _MAX_SPEED = (
     nsb.NsbParameters._fields.index(name)
     for name in (
         "safe_distance", "lambda_b", "lambda_f", "lambda_o", "vessel_priority_factor", "literal_rule", "set_based",
-        "augmented",
+        "augmented", "max_speed",
     )
 )  # fmt: skip
 
@@ -343,6 +359,21 @@ def _advance_loop(
 _serial, _parallel = _loop_pair(_advance_loop)
 
 
+@_jit
+def _limited_command(comp, rows, max_speed):
+    """Row 0 of ``comp``, the command (m/s), saturated at ``max_speed`` by the priority of rows 1 to rows - 1.
+
+    The loop of :func:`~usv_formation_env.guidance.saturation.limit_speed` over the
+    components, highest priority first; ``rows`` 1 (no components): the command itself.
+    """
+    if rows == 1:
+        return comp[0, 0], comp[0, 1]
+    acc_n, acc_e, left = 0.0, 0.0, True
+    for row in range(1, rows):
+        acc_n, acc_e, left = _add_within_limit(acc_n, acc_e, left, comp[row, 0], comp[row, 1], max_speed)
+    return _keep_if_fits(comp[0, 0], comp[0, 1], acc_n, acc_e, max_speed)
+
+
 def _nsb_loop(
     positions, offsets, sigma_bd, sigma_dot_bd, segments, orientation, valid, params, num_levels,
     velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error,
@@ -353,6 +384,8 @@ def _nsb_loop(
     literal = params[_LITERAL_RULE] > 0.5
     set_based = params[_SET_BASED] > 0.5
     augmented = params[_AUGMENTED] > 0.5
+    max_speed = params[_MAX_SPEED]
+    limited = max_speed < np.inf
     batch, n = positions.shape[0], positions.shape[1]
     num_obs = segments.shape[1]
     num_cand = num_obs + n
@@ -362,6 +395,8 @@ def _nsb_loop(
         order = np.empty(num_cand, dtype=np.int64)
         null = np.empty((n, 3))
         acc = np.zeros((n, 2))
+        comp = np.empty((num_levels + 3, 2))
+        levels = np.empty((n, num_levels, 2))
         mean_n, mean_e = _fleet_mean(positions, b)
         v_b[b, 0] = _barycenter_task(sigma_dot_bd[b, 0], lambda_b, sigma_bd[b, 0], mean_n)
         v_b[b, 1] = _barycenter_task(sigma_dot_bd[b, 1], lambda_b, sigma_bd[b, 1], mean_e)
@@ -424,21 +459,36 @@ def _nsb_loop(
             error[b, i] = worst
             # Composition (the elementwise levels of guidance.nsb).
             if not augmented:
-                x_n, x_e = nom_n, nom_e
-                for level in range(num_levels - 1, -1, -1):
-                    on = active[b, i, level]
-                    gain = _obstacle_gain(lambda_o, safe, distance[b, i, level], on)
-                    x_n, x_e = _sequential(x_n, x_e, r_hat[b, i, level, 0], r_hat[b, i, level, 1], gain, on)
-                velocity[b, i, 0] = x_n
-                velocity[b, i, 1] = x_e
+                # Rows of comp: the command, then (if limited) its components of eq. (6), highest
+                # priority first: each obstacle level alone (its v_o through the levels above it),
+                # v_b and v_f through every level.
+                rows = num_levels + 3 if limited else 1
+                for row in range(rows):
+                    top = row if 0 < row <= num_levels else num_levels
+                    x_n, x_e = nom_n, nom_e
+                    if 0 < row <= num_levels:
+                        x_n, x_e = 0.0, 0.0
+                    elif row == num_levels + 1:
+                        x_n, x_e = v_b[b, 0], v_b[b, 1]
+                    elif row == num_levels + 2:
+                        x_n, x_e = v_f[b, i, 0], v_f[b, i, 1]
+                    for level in range(top - 1, -1, -1):
+                        on = active[b, i, level]
+                        gain = _obstacle_gain(lambda_o, safe, distance[b, i, level], on)
+                        gain = gain if row == 0 or row == level + 1 else 0.0
+                        x_n, x_e = _sequential(x_n, x_e, r_hat[b, i, level, 0], r_hat[b, i, level, 1], gain, on)
+                    comp[row, 0], comp[row, 1] = x_n, x_e
+                velocity[b, i, 0], velocity[b, i, 1] = _limited_command(comp, rows, max_speed)
             else:
                 a_n, a_e, p00, p01, p11 = 0.0, 0.0, 1.0, 0.0, 1.0
                 for level in range(num_levels):
                     on = active[b, i, level]
                     gain = _obstacle_gain(lambda_o, safe, distance[b, i, level], on)
-                    a_n, a_e, p00, p01, p11 = _augmented(
+                    a_n, a_e, p00, p01, p11, level_n, level_e = _augmented(
                         a_n, a_e, p00, p01, p11, r_hat[b, i, level, 0], r_hat[b, i, level, 1], gain, on
                     )
+                    levels[i, level, 0] = level_n
+                    levels[i, level, 1] = level_e
                 acc[i, 0] = a_n
                 acc[i, 1] = a_e
                 null[i, 0] = p00
@@ -461,9 +511,18 @@ def _nsb_loop(
             c_n, c_e = _project(i00, i01, i11, sf_n, sf_e)
             for i in range(n):
                 f_n, f_e = _project(null[i, 0], null[i, 1], null[i, 2], v_f[b, i, 0], v_f[b, i, 1])
-                velocity[b, i, 0], velocity[b, i, 1] = _augmented_command(
+                comp[0, 0], comp[0, 1] = _augmented_command(
                     acc[i, 0], acc[i, 1], null[i, 0], null[i, 1], null[i, 2], f_n, f_e, v_b[b, 0], v_b[b, 1], c_n, c_e
                 )
+                if limited:
+                    for level in range(num_levels):
+                        comp[level + 1, 0], comp[level + 1, 1] = levels[i, level, 0], levels[i, level, 1]
+                    b_n, b_e, cb_n, cb_e = _augmented_projections(
+                        null[i, 0], null[i, 1], null[i, 2], v_b[b, 0], v_b[b, 1], c_n, c_e
+                    )
+                    comp[num_levels + 1, 0], comp[num_levels + 1, 1] = b_n, b_e
+                    comp[num_levels + 2, 0], comp[num_levels + 2, 1] = f_n - cb_n, f_e - cb_e
+                velocity[b, i, 0], velocity[b, i, 1] = _limited_command(comp, num_levels + 3 if limited else 1, max_speed)
 
 
 _nsb_serial, _nsb_parallel = _loop_pair(_nsb_loop)

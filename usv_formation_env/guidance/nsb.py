@@ -16,6 +16,12 @@ the null space of the stacked Jacobians of all tasks above it; for the formation
 is N_{O,b} = N_O - (J_b N_O)^+ (J_b N_O), whose per-vessel closed form needs only the
 pseudo-inverse of the 2x2 matrix S = sum_i N_i.
 
+Speed limit. With ``GuidanceConfig.max_speed`` set, the command is split into those
+components, highest priority first (the obstacle levels; the barycenter task in their
+null space; the formation task in the null space of the tasks above it), and saturated
+by :func:`~usv_formation_env.guidance.saturation.limit_speed`: the lower tasks give way
+first, and a command within the limit is kept bit for bit.
+
 The generic pinv implementation in :mod:`usv_formation_env.guidance.generic` computes
 the same velocities from explicit Jacobians; the tests hold the two together.
 """
@@ -30,6 +36,7 @@ import numpy as np
 from ..config import GuidanceConfig
 from ..geometry import k_smallest, pinv_sym2_entries, select
 from ..obstacles import ObstacleField, closest_obstacle_points, vessel_candidates
+from .saturation import limit_speed
 
 __all__ = [
     "GROUP_OFFSET_M",
@@ -50,7 +57,8 @@ class NsbParameters(NamedTuple):
     """The numbers of :class:`~usv_formation_env.config.GuidanceConfig` that one NSB step uses, as floats.
 
     The compiled backend passes them as one float64 array in this field order and reads
-    each field at its position in ``_fields``; the options are 1.0 (on) or 0.0 (off).
+    each field at its position in ``_fields``; the options are 1.0 (on) or 0.0 (off), and
+    ``max_speed`` (m/s) is +inf for the unbounded guidance.
     """
 
     safe_distance: float
@@ -61,6 +69,7 @@ class NsbParameters(NamedTuple):
     literal_rule: float
     set_based: float
     augmented: float
+    max_speed: float
 
     @classmethod
     def from_config(cls, config: GuidanceConfig) -> NsbParameters:
@@ -73,6 +82,7 @@ class NsbParameters(NamedTuple):
             literal_rule=float(config.priority_rule == "literal"),
             set_based=float(config.activation == "set_based"),
             augmented=float(config.projection == "augmented"),
+            max_speed=np.inf if config.max_speed is None else config.max_speed,
         )
 
 
@@ -228,26 +238,42 @@ def augmented_level(acc_n, acc_e, p00, p01, p11, r_n, r_e, gain, active):
 
     Adds N v_o to the accumulated velocity, N the null projector of the levels above
     (entries p00, p01, p11), then removes g = N r_hat from N (Gram-Schmidt); a task
-    parallel to those above (|g| ~ 0) leaves N unchanged.
+    parallel to those above (|g| ~ 0) leaves N unchanged. Returns (acc, N, N v_o): the
+    new sum, the new projector and the level's own component (0 where inactive).
     """
     g_n, g_e = project(p00, p01, p11, r_n, r_e)
-    acc_n = acc_n + select(active, gain * g_n, 0.0)
-    acc_e = acc_e + select(active, gain * g_e, 0.0)
+    level_n = select(active, gain * g_n, 0.0)
+    level_e = select(active, gain * g_e, 0.0)
     g2 = g_n * g_n + g_e * g_e
     keep = active & (g2 > 1e-12)
     inv = select(keep, 1.0 / select(keep, g2, 1.0), 0.0)
-    return acc_n, acc_e, p00 - g_n * g_n * inv, p01 - g_n * g_e * inv, p11 - g_e * g_e * inv
+    return (
+        acc_n + level_n, acc_e + level_e, p00 - g_n * g_n * inv, p01 - g_n * g_e * inv, p11 - g_e * g_e * inv,
+        level_n, level_e,
+    )  # fmt: skip
+
+
+def augmented_projections(p00, p01, p11, v_b_n, v_b_e, c_n, c_e):
+    """N v_b and N c of one vessel, elementwise, for the strict-priority command (m/s).
+
+    N (p00, p01, p11): the vessel's null projector below its obstacle levels;
+    c = S^+ sum_j N_j v_f,j with S = sum_j N_j (the closed form of
+    N_{O,b} = N_O - (J_b N_O)^+ (J_b N_O)). The command's components are then the
+    obstacle levels' sum, the barycenter task N v_b in their null space, and the
+    formation task N v_f - N c in the null space of both.
+    """
+    b_n, b_e = project(p00, p01, p11, v_b_n, v_b_e)
+    cb_n, cb_e = project(p00, p01, p11, c_n, c_e)
+    return b_n, b_e, cb_n, cb_e
 
 
 def augmented_command(acc_n, acc_e, p00, p01, p11, f_n, f_e, v_b_n, v_b_e, c_n, c_e):
     """The strict-priority command of one vessel, elementwise: acc + N v_b + N v_f - N S^+ sum_j N_j v_f,j.
 
-    ``acc``: the obstacle levels' sum; N (p00, p01, p11): the vessel's null projector
-    below them; f = N v_f; c = S^+ sum_j N_j v_f,j with S = sum_j N_j (the closed form of
-    N_{O,b} = N_O - (J_b N_O)^+ (J_b N_O)).
+    ``acc``: the obstacle levels' sum; f = N v_f; the other arguments as in
+    :func:`augmented_projections`.
     """
-    b_n, b_e = project(p00, p01, p11, v_b_n, v_b_e)
-    cb_n, cb_e = project(p00, p01, p11, c_n, c_e)
+    b_n, b_e, cb_n, cb_e = augmented_projections(p00, p01, p11, v_b_n, v_b_e, c_n, c_e)
     return acc_n + b_n + f_n - cb_n, acc_e + b_e + f_e - cb_e
 
 
@@ -333,28 +359,47 @@ def nsb_velocity(
     num_levels = tasks.active.shape[-1]
 
     r_n, r_e = tasks.r_hat[..., 0], tasks.r_hat[..., 1]
+    limited = config.max_speed is not None
+    components: list[np.ndarray] = []  # with a limit: the command's components, highest priority first
     if config.projection == "sequential":
-        x_n, x_e = nominal[..., 0], nominal[..., 1]
-        for level in reversed(range(num_levels)):
-            x_n, x_e = sequential_level(x_n, x_e, r_n[..., level], r_e[..., level], gain[..., level], tasks.active[..., level])
-        velocity = np.stack([x_n, x_e], axis=-1)
+
+        def chain(x: np.ndarray, gains: np.ndarray, top: int) -> np.ndarray:
+            """Levels top-1, ..., 0 of eq. (6) applied to x (B, n, 2), with the gains (B, n, K)."""
+            x_n, x_e = x[..., 0], x[..., 1]
+            for level in reversed(range(top)):
+                x_n, x_e = sequential_level(
+                    x_n, x_e, r_n[..., level], r_e[..., level], gains[..., level], tasks.active[..., level]
+                )
+            return np.stack(np.broadcast_arrays(x_n, x_e), axis=-1)
+
+        velocity = chain(nominal, gain, num_levels)
+        if limited:
+            # Level k alone: its v_o through the null projectors of the levels above it; then v_b, v_f through all.
+            zero, no_gain = np.zeros_like(nominal), np.zeros_like(gain)
+            components = [chain(zero, np.where(np.arange(num_levels) == k, gain, 0.0), k + 1) for k in range(num_levels)]
+            components += [
+                chain(np.broadcast_to(v_b[:, None, :], nominal.shape), no_gain, num_levels),
+                chain(v_f, no_gain, num_levels),
+            ]
     else:
         shape = positions.shape[:2]
         acc_n, acc_e = np.zeros(shape), np.zeros(shape)
         p00, p01, p11 = np.ones(shape), np.zeros(shape), np.ones(shape)
         for level in range(num_levels):
-            acc_n, acc_e, p00, p01, p11 = augmented_level(
+            acc_n, acc_e, p00, p01, p11, level_n, level_e = augmented_level(
                 acc_n, acc_e, p00, p01, p11, r_n[..., level], r_e[..., level], gain[..., level], tasks.active[..., level]
             )
+            components.append(np.stack([level_n, level_e], axis=-1))
         f_n, f_e = project(p00, p01, p11, v_f[..., 0], v_f[..., 1])
         i00, i01, i11 = pinv_sym2_entries(p00.sum(axis=1), p01.sum(axis=1), p11.sum(axis=1))
         c_n, c_e = project(i00, i01, i11, f_n.sum(axis=1), f_e.sum(axis=1))
-        velocity = np.stack(
-            augmented_command(
-                acc_n, acc_e, p00, p01, p11, f_n, f_e, v_b[:, None, 0], v_b[:, None, 1], c_n[:, None], c_e[:, None]
-            ),
-            axis=-1,
-        )
+        parts = (p00, p01, p11, v_b[:, None, 0], v_b[:, None, 1], c_n[:, None], c_e[:, None])
+        velocity = np.stack(augmented_command(acc_n, acc_e, p00, p01, p11, f_n, f_e, *parts[3:]), axis=-1)
+        if limited:
+            b_n, b_e, cb_n, cb_e = augmented_projections(*parts)
+            components += [np.stack([b_n, b_e], axis=-1), np.stack([f_n - cb_n, f_e - cb_e], axis=-1)]
+    if limited:
+        velocity = limit_speed(velocity, tuple(components), config.max_speed)
     error = obstacle_task_error(config.safe_distance, tasks.distance, tasks.active).max(axis=-1, initial=0.0)
     return GuidanceOutput(
         velocity=velocity, barycenter_velocity=v_b, formation_velocity=v_f, obstacle_tasks=tasks, obstacle_error=error

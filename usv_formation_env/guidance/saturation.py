@@ -30,7 +30,7 @@ import numpy as np
 
 from ..geometry import select
 
-__all__ = ["add_within_limit", "fit_scale", "limit_speed"]
+__all__ = ["add_within_limit", "fit_scale", "keep_if_fits", "limit_speed"]
 
 
 def fit_scale(acc_n, acc_e, c_n, c_e, max_speed):
@@ -68,6 +68,16 @@ def add_within_limit(acc_n, acc_e, budget_left, c_n, c_e, max_speed):
     return acc_n + scale * c_n, acc_e + scale * c_e, budget_left & (scale >= 1.0)
 
 
+def keep_if_fits(v_n, v_e, acc_n, acc_e, max_speed):
+    """The last step of the saturation, elementwise: the command v (m/s) where |v| <= max_speed, else acc.
+
+    ``acc`` is the sum that :func:`add_within_limit` built level by level; a command that
+    already fits is passed through unchanged, bit for bit.
+    """
+    fits = v_n * v_n + v_e * v_e <= max_speed * max_speed
+    return select(fits, v_n, acc_n), select(fits, v_e, acc_e)
+
+
 def limit_speed(velocity: np.ndarray, components: tuple[np.ndarray, ...], max_speed: float | None) -> np.ndarray:
     """The command ``velocity`` (..., 2), m/s, saturated at ``max_speed`` by task priority.
 
@@ -87,6 +97,4 @@ def limit_speed(velocity: np.ndarray, components: tuple[np.ndarray, ...], max_sp
     for component in components:
         c_n, c_e = component[..., 0], component[..., 1]
         acc_n, acc_e, budget_left = add_within_limit(acc_n, acc_e, budget_left, c_n, c_e, max_speed)
-    speed_sq = velocity[..., 0] * velocity[..., 0] + velocity[..., 1] * velocity[..., 1]
-    fits = (speed_sq <= max_speed * max_speed)[..., None]
-    return np.where(fits, velocity, np.stack([acc_n, acc_e], axis=-1))
+    return np.stack(keep_if_fits(velocity[..., 0], velocity[..., 1], acc_n, acc_e, max_speed), axis=-1)
