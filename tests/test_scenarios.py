@@ -121,7 +121,8 @@ def test_overrides_keep_a_procedural_scenario_procedural(name):
 def test_fixed_scenarios_have_no_sampler_and_paper2006_is_the_funnel():
     for name in usv.SCENARIOS:
         assert (usv.make_config(name).world_sampler is None) == (name not in PROCEDURAL)
-    assert set(PROCEDURAL) == {"random_obstacles", "narrow_channel", "random_current"}
+    base = {"random_obstacles", "narrow_channel", "random_current"}
+    assert set(PROCEDURAL) == base | {f"{name}_limited" for name in base}
     assert usv.make_config("paper2006") == scenarios._paper2006()
     assert usv.make_config("paper2006").world_sampler is None
 

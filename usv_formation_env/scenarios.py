@@ -42,18 +42,29 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .config import ConfigError, FleetConfig, SegmentObstacle, config_from_dict, obstacle_from_dict, paper_controller
+from .config import (
+    ConfigError,
+    FleetConfig,
+    PathConfig,
+    SegmentObstacle,
+    config_from_dict,
+    obstacle_from_dict,
+    paper_controller,
+)
 from .procedural import NarrowChannelSampler, RandomCurrentSampler, RandomObstaclesSampler
 from .world import WorldSampler
 
 __all__ = [
     "DEFAULT_SCENARIO",
+    "LADDER",
+    "LADDER_SCENARIOS",
     "OVERRIDE_KEYS",
     "SCENARIOS",
     "Scenario",
     "get_scenario",
     "make_config",
     "register_scenario",
+    "speed_limited",
     "world_sampler_for",
 ]
 
@@ -195,6 +206,99 @@ def _narrow_channel() -> FleetConfig:
 def _random_current() -> FleetConfig:
     """``paper2006``; the current drawn per episode by RandomCurrentSampler."""
     return _paper2006()
+
+
+# --------------------------------------------------------------------------- the ladder of learning scenarios
+
+LADDER_MAX_SPEED = 6.0
+"""Speed limit of the ladder's guidance, m/s: 1.28 times the paper path's peak speed of 4.69 m/s."""
+LADDER_MAX_SURGE_FORCE = 100.0
+"""Surge thrust limit of the ladder, N: about twice the 2 N s/m x 6 m/s + 40 N that holds the speed limit
+straight into the strongest current of the ladder (``random_current_limited``)."""
+LADDER_MAX_YAW_MOMENT = 20.0
+"""Yaw moment limit of the ladder, N m: twice the 10 N m below which the yaw loop loses its linear range and spins."""
+LADDER_RESIDUAL_FRACTION = 0.25
+"""Residual action unit of the ladder as a fraction of the speed limit (1.5 m/s)."""
+LADDER_DURATION = 120.0
+"""Mission length of the ladder's scenarios with a path, s: the 80 s transfer and 40 s to re-form and hold station."""
+OPEN_WATER_DURATION = 100.0
+"""Mission length of ``open_water``, s."""
+DEAD_END_WALL = SegmentObstacle(start=(140.0, 15.0), end=(140.0, 75.0))
+"""The wall of ``dead_end``, m: square to the path, across the lanes of the slots 15-75 m to starboard of it."""
+
+
+def speed_limited(config: FleetConfig, duration: float) -> FleetConfig:
+    """``config`` with the ladder's limits and action units, lasting ``duration`` s.
+
+    The guidance is limited to :data:`LADDER_MAX_SPEED` (``GuidanceConfig.max_speed``),
+    the actuators to :data:`LADDER_MAX_SURGE_FORCE` and :data:`LADDER_MAX_YAW_MOMENT`;
+    a velocity action of 1 is the speed limit, a residual action of 1 is
+    :data:`LADDER_RESIDUAL_FRACTION` of it, and a thrust action of 1 is the actuator
+    limit, so that no action mode commands more than the vessel can do.
+    """
+    return dataclasses.replace(
+        config,
+        guidance=dataclasses.replace(config.guidance, max_speed=LADDER_MAX_SPEED),
+        controller=dataclasses.replace(
+            config.controller, max_surge_force=LADDER_MAX_SURGE_FORCE, max_yaw_moment=LADDER_MAX_YAW_MOMENT
+        ),
+        env=dataclasses.replace(
+            config.env,
+            velocity_scale=LADDER_MAX_SPEED,
+            residual_scale=LADDER_RESIDUAL_FRACTION * LADDER_MAX_SPEED,
+            thrust_surge_limit=LADDER_MAX_SURGE_FORCE,
+            thrust_yaw_limit=LADDER_MAX_YAW_MOMENT,
+        ),
+        simulation=dataclasses.replace(config.simulation, duration=duration),
+    )
+
+
+@register_scenario("open_water")
+def _open_water() -> FleetConfig:
+    """Form up from the random start and hold station at the start against the paper's current; no obstacles."""
+    return speed_limited(FleetConfig(path=PathConfig(start=(0.0, 0.0), goal=(0.0, 0.0))), OPEN_WATER_DURATION)
+
+
+@register_scenario("transit")
+def _transit() -> FleetConfig:
+    """Form up and move the barycenter along the paper's path (200 m in 80 s) in the paper's current; no obstacles."""
+    return speed_limited(FleetConfig(), LADDER_DURATION)
+
+
+@register_scenario("funnel")
+def _funnel() -> FleetConfig:
+    """``paper2006``'s funnel, path and current with the ladder's limits."""
+    return speed_limited(_paper2006(), LADDER_DURATION)
+
+
+@register_scenario("dead_end")
+def _dead_end() -> FleetConfig:
+    """The paper's path and current with :data:`DEAD_END_WALL` square to the way of the starboard slots."""
+    return speed_limited(FleetConfig(obstacles=(DEAD_END_WALL,)), LADDER_DURATION)
+
+
+@register_scenario("random_obstacles_limited", world_sampler=RandomObstaclesSampler())
+def _random_obstacles_limited() -> FleetConfig:
+    """``random_obstacles`` with the ladder's limits."""
+    return speed_limited(_random_obstacles(), LADDER_DURATION)
+
+
+@register_scenario("narrow_channel_limited", world_sampler=NarrowChannelSampler())
+def _narrow_channel_limited() -> FleetConfig:
+    """``narrow_channel`` with the ladder's limits."""
+    return speed_limited(_narrow_channel(), LADDER_DURATION)
+
+
+@register_scenario("random_current_limited", world_sampler=RandomCurrentSampler())
+def _random_current_limited() -> FleetConfig:
+    """``random_current`` with the ladder's limits."""
+    return speed_limited(_random_current(), LADDER_DURATION)
+
+
+LADDER = ("open_water", "transit", "funnel", "dead_end")
+"""The ladder's rungs, easiest first; the limited procedural scenarios follow them in :data:`LADDER_SCENARIOS`."""
+LADDER_SCENARIOS = (*LADDER, "random_obstacles_limited", "narrow_channel_limited", "random_current_limited")
+"""Every speed- and thrust-limited scenario."""
 
 
 OVERRIDE_KEYS = ("n_vessels", "current", "formation", "path", "obstacles", "max_time", "safe_distance", "config")
