@@ -7,6 +7,7 @@ import pytest
 
 from usv_formation_env.config import GuidanceConfig
 from usv_formation_env.guidance.generic import (
+    EpisodeScene,
     Task,
     barycenter_jacobian,
     barycenter_task,
@@ -14,7 +15,8 @@ from usv_formation_env.guidance.generic import (
     episode_obstacle_tasks,
     formation_jacobian,
     formation_task,
-    generic_nsb_velocity,
+    generic_compose,
+    nsb_task_stack,
     null_projector,
     obstacle_level_tasks,
 )
@@ -151,7 +153,7 @@ def test_generic_without_obstacles_is_barycenter_plus_formation(mode: str) -> No
     sigma_bd, sigma_dot_bd = rng.normal(size=2), rng.normal(size=2)
     v_b = barycenter_task(config, positions, sigma_bd, sigma_dot_bd).velocity
     v_f = formation_task(config, positions, offsets).velocity
-    velocity = generic_nsb_velocity(config, positions, offsets, sigma_bd, sigma_dot_bd)
+    velocity = generic_compose(config, nsb_task_stack(config, EpisodeScene(positions, offsets, sigma_bd, sigma_dot_bd)))
     np.testing.assert_allclose(velocity.reshape(-1), v_b + v_f, rtol=0, atol=1e-12)
     # Every vessel receives the same barycenter velocity (J_b^+ = 1 kron I2) ...
     expected_b = sigma_dot_bd + config.lambda_b * (sigma_bd - positions.mean(axis=0))

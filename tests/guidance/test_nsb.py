@@ -26,12 +26,13 @@ from usv_formation_env.config import (
     SegmentObstacle,
 )
 from usv_formation_env.guidance.generic import (
+    EpisodeScene,
     barycenter_jacobian,
     barycenter_task,
     compose,
     formation_task,
+    generic_compose,
     generic_nsb_command,
-    generic_nsb_velocity,
     nsb_task_stack,
 )
 from usv_formation_env.guidance.nsb import barycenter_velocity, formation_velocity, nsb_velocity
@@ -76,6 +77,8 @@ CONFIG_VARIANTS = {
     "literal_set_based": {"priority_rule": "literal", "activation": "set_based"},
     "one_task": {"max_obstacle_tasks": 1},
     "many_tasks": {"max_obstacle_tasks": 6, "safe_distance": 25.0},
+    "speed_limit": {"max_speed": 4.0},
+    "speed_limit_many_tasks": {"max_speed": 9.0, "max_obstacle_tasks": 6, "safe_distance": 25.0},
 }
 
 
@@ -115,6 +118,11 @@ def random_scenes(seed: int, n: int, count: int, obstacles: tuple[Obstacle, ...]
     )
 
 
+def episode_scene(scenes: Scenes, b: int) -> EpisodeScene:
+    """The guidance inputs of scene b, for the generic oracle."""
+    return EpisodeScene(scenes.positions[b], scenes.offsets[b], scenes.sigma_bd[b], scenes.sigma_dot_bd[b])
+
+
 def closed_form(config: GuidanceConfig, scenes: Scenes):
     return nsb_velocity(config, scenes.positions, scenes.offsets, scenes.sigma_bd, scenes.sigma_dot_bd, scenes.field)
 
@@ -131,11 +139,11 @@ def test_closed_form_matches_generic_pinv_path(mode: str, n: int, obstacles: str
     out = closed_form(config, scenes)
     tasks = out.obstacle_tasks
     for b in range(len(scenes.positions)):
-        args = (scenes.positions[b], scenes.offsets[b], scenes.sigma_bd[b], scenes.sigma_dot_bd[b])
-        expected = generic_nsb_velocity(config, *args, tasks, b)
+        scene = episode_scene(scenes, b)
+        expected = generic_compose(config, nsb_task_stack(config, scene, tasks, b))
         np.testing.assert_allclose(out.velocity[b], expected, rtol=TOL, atol=TOL, err_msg=f"scene {b}")
         # The oracle's own selection (generic nominal velocity for set-based activation) agrees.
-        velocity, own_tasks = generic_nsb_command(config, *args, scenes.field, episode=b)
+        velocity, own_tasks = generic_nsb_command(config, scene, scenes.field, episode=b)
         np.testing.assert_array_equal(own_tasks.active[0], tasks.active[b])
         np.testing.assert_allclose(out.velocity[b], velocity, rtol=TOL, atol=TOL, err_msg=f"scene {b}")
     # The random scenes must exercise what they are meant to.
@@ -189,9 +197,7 @@ def test_highest_priority_task_is_met_exactly(mode: str, obstacles: str) -> None
     tasks = out.obstacle_tasks
     checked = 0
     for b in range(16):
-        stack = nsb_task_stack(
-            config, scenes.positions[b], scenes.offsets[b], scenes.sigma_bd[b], scenes.sigma_dot_bd[b], tasks, b
-        )
+        stack = nsb_task_stack(config, episode_scene(scenes, b), tasks, b)
         if not tasks.active[b, :, 0].any():
             continue
         jac_1, v_1 = stack[0]
@@ -212,9 +218,7 @@ def test_augmented_mode_keeps_every_task_undisturbed_by_lower_ones(obstacles: st
     scenes = random_scenes(seed=31, n=8, count=12, obstacles=OBSTACLE_SETS[obstacles])
     out = closed_form(config, scenes)
     for b in range(12):
-        stack = nsb_task_stack(
-            config, scenes.positions[b], scenes.offsets[b], scenes.sigma_bd[b], scenes.sigma_dot_bd[b], out.obstacle_tasks, b
-        )
+        stack = nsb_task_stack(config, episode_scene(scenes, b), out.obstacle_tasks, b)
         v = out.velocity[b].reshape(-1)
         for k in range(len(stack) - 1):
             partial = compose(stack[: k + 1], "augmented")
@@ -234,8 +238,7 @@ def test_sequential_mode_lets_the_formation_leak_into_the_barycenter() -> None:
         out = closed_form(config, scenes)
         worst = 0.0
         for b in range(12):
-            args = (scenes.positions[b], scenes.offsets[b], scenes.sigma_bd[b], scenes.sigma_dot_bd[b])
-            stack = nsb_task_stack(config, *args, out.obstacle_tasks, b)
+            stack = nsb_task_stack(config, episode_scene(scenes, b), out.obstacle_tasks, b)
             without_formation = compose(stack[:-1], mode)
             jac_b = stack[-2].jacobian
             worst = max(worst, float(np.abs(jac_b @ (out.velocity[b].reshape(-1) - without_formation)).max()))

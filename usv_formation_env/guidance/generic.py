@@ -23,6 +23,9 @@ form one task whose rows are e_i^T kron r_hat_ik^T, one per vessel i whose level
 is active; a vessel without a level-k task contributes no row. *Which* tasks are active
 and their order come from :func:`~usv_formation_env.guidance.nsb.select_obstacle_tasks`:
 the selection is shared with the fast path, only the algebra here is independent.
+With ``GuidanceConfig.max_speed`` the composed velocity is saturated from the tasks'
+components of :func:`task_components` (the projected task velocities, not the closed
+forms' per-vessel chains).
 
 Nothing here is meant to be fast: it is dense linear algebra of size 2n per episode.
 """
@@ -37,9 +40,11 @@ import numpy as np
 from ..config import GuidanceConfig
 from ..obstacles import ObstacleField
 from .nsb import ObstacleTasks, select_obstacle_tasks
+from .saturation import limit_speed
 
 __all__ = [
     "DEFAULT_RCOND",
+    "EpisodeScene",
     "Task",
     "barycenter_jacobian",
     "barycenter_task",
@@ -47,12 +52,13 @@ __all__ = [
     "episode_obstacle_tasks",
     "formation_jacobian",
     "formation_task",
+    "generic_compose",
     "generic_nsb_command",
-    "generic_nsb_velocity",
     "nsb_task_stack",
     "null_projector",
     "obstacle_level_tasks",
     "stack_positions",
+    "task_components",
     "task_velocity",
 ]
 
@@ -233,69 +239,78 @@ def compose(tasks: Sequence[tuple[np.ndarray, np.ndarray]], mode: ProjectionMode
     raise ValueError(f"mode={mode!r} is invalid: must be 'sequential' or 'augmented'")
 
 
+def task_components(tasks: Sequence[Task], mode: ProjectionMode, rcond: float = DEFAULT_RCOND) -> list[np.ndarray]:
+    """What each task of the stack adds to the composed velocity, highest priority first, each (2n,).
+
+    ``"sequential"``: N_1 ... N_{k-1} v_k (eq. 6 expanded); ``"augmented"``: N^A_{k-1} v_k.
+    Their sum is :func:`compose` of the stack (up to round-off); the speed limit fills its
+    budget in this order (:func:`~usv_formation_env.guidance.saturation.limit_speed`).
+    """
+    dim = tasks[0].jacobian.shape[1]
+    components = []
+    above = np.zeros((0, dim))
+    product = np.eye(dim)
+    for jac, vel in tasks:
+        components.append((product if mode == "sequential" else null_projector(above, rcond)) @ vel)
+        product = product @ null_projector(jac, rcond)
+        above = np.vstack([above, jac])
+    return components
+
+
+class EpisodeScene(NamedTuple):
+    """The guidance inputs of one episode.
+
+    Attributes:
+        positions: vessel positions (north, east), m, shape (n, 2).
+        offsets: desired formation offsets sigma_f,d from the barycenter, m, shape (n, 2).
+        sigma_bd: desired barycenter, m, shape (2,).
+        sigma_dot_bd: its rate, m/s, shape (2,).
+    """
+
+    positions: np.ndarray
+    offsets: np.ndarray
+    sigma_bd: np.ndarray
+    sigma_dot_bd: np.ndarray
+
+
 def nsb_task_stack(
     config: GuidanceConfig,
-    positions: np.ndarray,
-    offsets: np.ndarray,
-    sigma_bd: np.ndarray,
-    sigma_dot_bd: np.ndarray,
+    scene: EpisodeScene,
     tasks: ObstacleTasks | None = None,
     episode: int | None = None,
     rcond: float = DEFAULT_RCOND,
 ) -> list[Task]:
-    """The paper's task stack (Sec. IV): obstacle levels (closest first), barycenter, formation.
+    """The paper's task stack (Sec. IV) of one episode: obstacle levels (closest first), barycenter, formation.
 
-    Args:
-        config: guidance gains and options.
-        positions: vessel positions (north, east), m, shape (n, 2).
-        offsets: desired formation offsets, m, shape (n, 2).
-        sigma_bd, sigma_dot_bd: desired barycenter (m) and its rate (m/s), shape (2,).
-        tasks: active obstacle tasks, batched (then ``episode`` picks one) or of one
-            episode; None = no obstacle task.
+    ``tasks``: active obstacle tasks (from
+    :func:`~usv_formation_env.guidance.nsb.select_obstacle_tasks`), batched (then
+    ``episode`` picks one) or of one episode; None = no obstacle task.
     """
+    positions = np.asarray(scene.positions, dtype=float)
     stack: list[Task] = []
     if tasks is not None:
         stack.extend(obstacle_level_tasks(config, episode_obstacle_tasks(tasks, episode), rcond))
-    stack.append(barycenter_task(config, positions, sigma_bd, sigma_dot_bd, rcond))
-    stack.append(formation_task(config, positions, offsets, rcond))
+    stack.append(barycenter_task(config, positions, scene.sigma_bd, scene.sigma_dot_bd, rcond))
+    stack.append(formation_task(config, positions, scene.offsets, rcond))
     return stack
 
 
-def generic_nsb_velocity(
-    config: GuidanceConfig,
-    positions: np.ndarray,
-    offsets: np.ndarray,
-    sigma_bd: np.ndarray,
-    sigma_dot_bd: np.ndarray,
-    tasks: ObstacleTasks | None = None,
-    episode: int | None = None,
-    mode: ProjectionMode | None = None,
-    rcond: float = DEFAULT_RCOND,
+def generic_compose(
+    config: GuidanceConfig, stack: Sequence[Task], mode: ProjectionMode | None = None, rcond: float = DEFAULT_RCOND
 ) -> np.ndarray:
-    """NSB velocity of one episode by explicit Jacobians and pinv, shape (n, 2), m/s.
+    """The NSB velocity of a task stack, shape (n, 2), m/s: :func:`compose`, saturated at ``config.max_speed``.
 
-    Args:
-        config: guidance gains and options; ``config.projection`` is the default mode.
-        positions: vessel positions (north, east), m, shape (n, 2).
-        offsets: desired formation offsets sigma_f,d, m, shape (n, 2).
-        sigma_bd, sigma_dot_bd: desired barycenter (m) and its rate (m/s), shape (2,).
-        tasks: active obstacle tasks (from
-            :func:`~usv_formation_env.guidance.nsb.select_obstacle_tasks`), batched with
-            ``episode`` or of one episode; None = no obstacle task.
-        mode: ``"sequential"`` or ``"augmented"``; None = ``config.projection``.
+    ``mode``: ``"sequential"`` or ``"augmented"``; None = ``config.projection``.
     """
-    positions = np.asarray(positions, dtype=float)
-    stack = nsb_task_stack(config, positions, offsets, sigma_bd, sigma_dot_bd, tasks, episode, rcond)
-    velocity = compose(stack, mode if mode is not None else config.projection, rcond)
-    return velocity.reshape(positions.shape)
+    mode = mode if mode is not None else config.projection
+    velocity = compose(stack, mode, rcond).reshape(-1, 2)
+    components = tuple(c.reshape(-1, 2) for c in task_components(stack, mode, rcond))
+    return limit_speed(velocity, components, config.max_speed)
 
 
 def generic_nsb_command(
     config: GuidanceConfig,
-    positions: np.ndarray,
-    offsets: np.ndarray,
-    sigma_bd: np.ndarray,
-    sigma_dot_bd: np.ndarray,
+    scene: EpisodeScene,
     field: ObstacleField,
     episode: int = 0,
     mode: ProjectionMode | None = None,
@@ -307,15 +322,15 @@ def generic_nsb_command(
     v_b + N_b v_f, computed here from the generic tasks.
 
     Args:
-        positions: vessel positions of this episode, m, shape (n, 2).
+        scene: the guidance inputs of this episode.
         field: obstacles of a batch; ``episode`` picks this episode's.
 
     Returns:
         (velocity (n, 2) in m/s, the episode's obstacle tasks with a batch axis of 1).
     """
-    positions = np.asarray(positions, dtype=float)
-    v_b = barycenter_task(config, positions, sigma_bd, sigma_dot_bd, rcond)
-    v_f = formation_task(config, positions, offsets, rcond)
+    positions = np.asarray(scene.positions, dtype=float)
+    v_b = barycenter_task(config, positions, scene.sigma_bd, scene.sigma_dot_bd, rcond)
+    v_f = formation_task(config, positions, scene.offsets, rcond)
     nominal = compose([v_b, v_f], "sequential", rcond).reshape(positions.shape)
     one = ObstacleField(
         segments=field.segments[episode : episode + 1],
@@ -323,5 +338,4 @@ def generic_nsb_command(
         orientation=field.orientation[episode : episode + 1],
     )
     tasks = select_obstacle_tasks(config, positions[None], one, nominal[None])
-    velocity = generic_nsb_velocity(config, positions, offsets, sigma_bd, sigma_dot_bd, tasks, 0, mode, rcond)
-    return velocity, tasks
+    return generic_compose(config, nsb_task_stack(config, scene, tasks, 0, rcond), mode, rcond), tasks

@@ -11,10 +11,13 @@ component is kept whole while it fits into what the components above it left, an
 first one that does not fit is scaled down until the sum reaches the limit; the ones
 below it then get nothing. So the obstacle task is met exactly whenever its own
 velocity fits the limit, the barycenter task gives way before it, and the formation
-task gives way first. This is the priority-respecting saturation of the task-priority
-literature in its simplest form (each task's velocity scaled into the null space budget
-that the tasks above leave, as in the Saturation in the Null Space scheme of Flacco,
-De Luca and Khatib, ICRA 2012, here with one scale factor per task and vessel).
+task gives way first (several obstacle tasks of one vessel are levels of their own,
+closest first). The rule is ours. It follows the task scaling of the Saturation in the
+Null Space scheme (Flacco, De Luca and Khatib, ICRA 2012), where a lower-priority task
+is scaled down to fit what the higher ones leave, and it keeps the strict order of the
+task-priority redundancy resolution (Chiaverini, IEEE Trans. Robot. Automat. 13(3),
+1997) on which NSB is built: here with one scale factor per task and vessel, and the
+speed of the vessel's command as the only limit.
 
 A command that already fits is returned unchanged, bit for bit, so a limit larger than
 every command reproduces the unbounded guidance exactly.
