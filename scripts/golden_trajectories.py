@@ -9,6 +9,10 @@ truncated flags, every info array, and the final metrics of the finished episode
 
     python scripts/golden_trajectories.py --write    # record tests/golden/trajectories.json
     python scripts/golden_trajectories.py            # compare the tree with the record
+    python scripts/golden_trajectories.py --add-missing  # record the scenarios registered since
+
+A scenario registered after the record was written is compared with nothing until
+``--add-missing`` records it (the cases already recorded stay as they were).
 
 The digests are exact, so they hold only on the machine and library versions that wrote
 them (floating-point results of numpy's SIMD functions and of LLVM differ between CPUs);
@@ -135,11 +139,14 @@ def cases() -> Iterator[tuple[str, str, str]]:
                 yield scenario, mode, backend
 
 
-def record_all(progress: bool = True, max_steps: int | None = None, only: str = "") -> dict[str, Any]:
+def record_all(
+    progress: bool = True, max_steps: int | None = None, only: str = "", keys: set[str] | None = None
+) -> dict[str, Any]:
+    """Run the cases whose key contains ``only`` (and is in ``keys``, if given), then ``run_mission``."""
     results: dict[str, Any] = {"machine": machine_fingerprint(), "env": {}, "run_mission": {}}
     for scenario, mode, backend in cases():
         key = f"{scenario}/{mode}/{backend}"
-        if only not in key:
+        if only not in key or (keys is not None and key not in keys):
             continue
         results["env"][key] = run_case(scenario, mode, backend, max_steps)
         if progress:
@@ -167,8 +174,24 @@ def main(argv: list[str] | None = None) -> int:
         help=f"quick check: compare only the checkpoints of the first STEPS steps (a multiple of {CHECKPOINT_EVERY})",
     )
     parser.add_argument("--only", default="", help="run only the cases whose key (scenario/mode/backend) contains this text")
+    parser.add_argument(
+        "--add-missing",
+        action="store_true",
+        help="record, in full, only the cases the record lacks (scenarios registered since) and add them to it",
+    )
     args = parser.parse_args(argv)
-    results = record_all(max_steps=args.steps, only=args.only)
+    if args.add_missing:
+        stored = json.loads(args.record.read_text())
+        if stored["machine"] != machine_fingerprint():
+            parser.error(f"the record was written on {stored['machine']}: add cases on that machine, or --write anew")
+        missing = {f"{s}/{m}/{b}" for s, m, b in cases()} - set(stored["env"])
+        added = record_all(keys=missing)["env"] if missing else {}
+        stored["env"].update(added)
+        args.record.write_text(json.dumps(stored, indent=1) + "\n")
+        print(f"added {len(added)} cases to {args.record}")
+        return 0
+    stored = None if args.write else json.loads(args.record.read_text())
+    results = record_all(max_steps=args.steps, only=args.only, keys=None if stored is None else set(stored["env"]))
     if args.write:
         if args.steps is not None or args.only:
             parser.error("--write records every case in full: drop --steps and --only")
@@ -176,7 +199,11 @@ def main(argv: list[str] | None = None) -> int:
         args.record.write_text(json.dumps(results, indent=1) + "\n")
         print(f"wrote {args.record}")
         return 0
-    stored = json.loads(args.record.read_text())
+    unrecorded = sorted(
+        f"{s}/{m}/{b}" for s, m, b in cases() if f"{s}/{m}/{b}" not in stored["env"] and args.only in f"{s}/{m}/{b}"
+    )
+    if unrecorded:
+        print(f"not in the record (compared with nothing; add them with --add-missing): {', '.join(unrecorded)}")
     if stored["machine"] != results["machine"]:
         print(f"warning: recorded on {stored['machine']}, this is {results['machine']}")
     if args.steps is not None:

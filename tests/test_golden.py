@@ -55,7 +55,9 @@ def _record() -> dict[str, Any]:
 
 
 def _stored(record: dict[str, Any], key: str) -> dict[str, Any]:
-    assert key in record["env"], f"the golden record has no case {key}: re-record it with --write"
+    assert key in record["env"], (
+        f"the golden record has no case {key}: record it with `python scripts/golden_trajectories.py --add-missing`"
+    )
     return record["env"][key]
 
 

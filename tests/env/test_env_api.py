@@ -50,7 +50,9 @@ def test_parallel_api_real_config(scenario, backend_config):
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_parallel_seed(scenario, mode):
-    parallel_seed_test(lambda: parallel_env(scenario=scenario, action_mode=mode))
+    # PettingZoo's seed test steps two envs to the end of the episode; a 20 s mission (200 steps,
+    # past the first slot reassignments and into the obstacles' range) instead of the whole one.
+    parallel_seed_test(lambda: parallel_env(scenario=scenario, action_mode=mode, max_time=20.0))
 
 
 @pytest.mark.parametrize(("scenario", "mode", "backend"), _numpy_cases(), indirect=["backend"])
