@@ -41,9 +41,11 @@ def test_every_ladder_scenario_is_registered_limited_and_sized_to_the_limit():
         assert config.env.velocity_scale == LADDER_MAX_SPEED
         assert config.env.residual_scale == 0.25 * LADDER_MAX_SPEED
         assert (config.env.thrust_surge_limit, config.env.thrust_yaw_limit) == (LADDER_MAX_SURGE_FORCE, LADDER_MAX_YAW_MOMENT)
-        assert config.simulation.duration <= 120.0
     assert LADDER_MAX_SPEED >= 1.2 * PAPER_PEAK_SPEED
-    assert usv.make_config("open_water").simulation.duration == 100.0
+    durations = {name: usv.make_config(name).simulation.duration for name in LADDER}
+    assert durations == {"open_water": 100.0, "transit": 120.0, "funnel": 150.0, "dead_end": 120.0}
+    for name in ("random_obstacles", "narrow_channel", "random_current"):
+        assert usv.make_config(f"{name}_limited").simulation == usv.make_config(name).simulation
 
 
 def test_the_surge_limit_holds_the_speed_limit_into_the_strongest_current_with_a_margin():

@@ -220,15 +220,17 @@ LADDER_MAX_YAW_MOMENT = 20.0
 LADDER_RESIDUAL_FRACTION = 0.25
 """Residual action unit of the ladder as a fraction of the speed limit (1.5 m/s)."""
 LADDER_DURATION = 120.0
-"""Mission length of the ladder's scenarios with a path, s: the 80 s transfer and 40 s to re-form and hold station."""
+"""Mission length of ``transit`` and ``dead_end``, s: the 80 s transfer and 40 s to re-form and hold station.
+``funnel`` and the limited procedural scenarios keep the 150 s of the scenarios they limit: with the yaw limit a
+vessel that re-forms late after the obstacles can still be turning at 120 s (2 of seeds 100100-100199 in ``funnel``)."""
 OPEN_WATER_DURATION = 100.0
 """Mission length of ``open_water``, s."""
 DEAD_END_WALL = SegmentObstacle(start=(140.0, 15.0), end=(140.0, 75.0))
 """The wall of ``dead_end``, m: square to the path, across the lanes of the slots 15-75 m to starboard of it."""
 
 
-def speed_limited(config: FleetConfig, duration: float) -> FleetConfig:
-    """``config`` with the ladder's limits and action units, lasting ``duration`` s.
+def speed_limited(config: FleetConfig, duration: float | None = None) -> FleetConfig:
+    """``config`` with the ladder's limits and action units, lasting ``duration`` s (None: as long as ``config``).
 
     The guidance is limited to :data:`LADDER_MAX_SPEED` (``GuidanceConfig.max_speed``),
     the actuators to :data:`LADDER_MAX_SURGE_FORCE` and :data:`LADDER_MAX_YAW_MOMENT`;
@@ -249,7 +251,7 @@ def speed_limited(config: FleetConfig, duration: float) -> FleetConfig:
             thrust_surge_limit=LADDER_MAX_SURGE_FORCE,
             thrust_yaw_limit=LADDER_MAX_YAW_MOMENT,
         ),
-        simulation=dataclasses.replace(config.simulation, duration=duration),
+        simulation=dataclasses.replace(config.simulation, duration=duration or config.simulation.duration),
     )
 
 
@@ -267,8 +269,8 @@ def _transit() -> FleetConfig:
 
 @register_scenario("funnel")
 def _funnel() -> FleetConfig:
-    """``paper2006``'s funnel, path and current with the ladder's limits."""
-    return speed_limited(_paper2006(), LADDER_DURATION)
+    """``paper2006``'s funnel, path, current and 150 s mission with the ladder's limits."""
+    return speed_limited(_paper2006())
 
 
 @register_scenario("dead_end")
@@ -280,19 +282,19 @@ def _dead_end() -> FleetConfig:
 @register_scenario("random_obstacles_limited", world_sampler=RandomObstaclesSampler())
 def _random_obstacles_limited() -> FleetConfig:
     """``random_obstacles`` with the ladder's limits."""
-    return speed_limited(_random_obstacles(), LADDER_DURATION)
+    return speed_limited(_random_obstacles())
 
 
 @register_scenario("narrow_channel_limited", world_sampler=NarrowChannelSampler())
 def _narrow_channel_limited() -> FleetConfig:
     """``narrow_channel`` with the ladder's limits."""
-    return speed_limited(_narrow_channel(), LADDER_DURATION)
+    return speed_limited(_narrow_channel())
 
 
 @register_scenario("random_current_limited", world_sampler=RandomCurrentSampler())
 def _random_current_limited() -> FleetConfig:
     """``random_current`` with the ladder's limits."""
-    return speed_limited(_random_current(), LADDER_DURATION)
+    return speed_limited(_random_current())
 
 
 LADDER = ("open_water", "transit", "funnel", "dead_end")
