@@ -251,7 +251,7 @@ def speed_limited(config: FleetConfig, duration: float | None = None) -> FleetCo
             thrust_surge_limit=LADDER_MAX_SURGE_FORCE,
             thrust_yaw_limit=LADDER_MAX_YAW_MOMENT,
         ),
-        simulation=dataclasses.replace(config.simulation, duration=duration or config.simulation.duration),
+        simulation=dataclasses.replace(config.simulation, duration=config.simulation.duration if duration is None else duration),
     )
 
 
