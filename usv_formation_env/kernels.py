@@ -396,7 +396,7 @@ def _nsb_loop(
         null = np.empty((n, 3))
         acc = np.zeros((n, 2))
         comp = np.empty((num_levels + 3, 2))
-        levels = np.empty((n, num_levels, 2))
+        levels = np.empty((n if limited and augmented else 0, num_levels, 2))  # the augmented levels' own components
         mean_n, mean_e = _fleet_mean(positions, b)
         v_b[b, 0] = _barycenter_task(sigma_dot_bd[b, 0], lambda_b, sigma_bd[b, 0], mean_n)
         v_b[b, 1] = _barycenter_task(sigma_dot_bd[b, 1], lambda_b, sigma_bd[b, 1], mean_e)
@@ -487,8 +487,9 @@ def _nsb_loop(
                     a_n, a_e, p00, p01, p11, level_n, level_e = _augmented(
                         a_n, a_e, p00, p01, p11, r_hat[b, i, level, 0], r_hat[b, i, level, 1], gain, on
                     )
-                    levels[i, level, 0] = level_n
-                    levels[i, level, 1] = level_e
+                    if limited:
+                        levels[i, level, 0] = level_n
+                        levels[i, level, 1] = level_e
                 acc[i, 0] = a_n
                 acc[i, 1] = a_e
                 null[i, 0] = p00

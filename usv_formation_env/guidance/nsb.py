@@ -119,7 +119,8 @@ class GuidanceOutput:
     """NSB command and its ingredients.
 
     Attributes:
-        velocity: commanded NED velocity of each vessel v_d, m/s, shape (B, n, 2).
+        velocity: commanded NED velocity of each vessel v_d, m/s, shape (B, n, 2); at
+            most ``GuidanceConfig.max_speed`` in speed where that is set.
         barycenter_velocity: v_b, m/s, shape (B, 2).
         formation_velocity: v_f, m/s, shape (B, n, 2).
         obstacle_tasks: the active avoidance tasks.
