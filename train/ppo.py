@@ -53,7 +53,7 @@ import os
 import re
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -104,6 +104,11 @@ class Args:
         "station keeping per episode, short ones are for smoke tests",
     )
     eval_max_time: float | None = option(None, "override of the evaluation missions' length, s (default: the scenario's)")
+    set: tuple[str, ...] = option(
+        (),
+        "config overrides KEY=VALUE of the training and evaluation scenarios, as the CLI's --set "
+        "(usv_formation_env.config.apply_overrides), e.g. obstacles=[] env.velocity_scale=6.0",
+    )
     learning_rate: float = option(1e-4)
     n_steps: int = option(64, "steps per slot per rollout")
     batch_size: int = option(8192)
@@ -127,6 +132,11 @@ class Args:
         "observation fields the networks see: all, fleet (baselines.ppo_features.FLEET_FIELDS) or field names; "
         "auto: fleet in residual mode, all in velocity mode",
     )
+    shaping: float = option(
+        0.0,
+        "weight of the training-only potential-based per-vessel progress term, 1/m of distance to the slot "
+        "(train/shaping.py; 0: the team reward alone); evaluations always score the team reward",
+    )
     norm_obs: bool = option(True, "normalise observations with running statistics (saved with the model)")
     norm_reward: bool = option(True, "scale rewards by a running estimate of the return's std (training only)")
     eval_scenarios: tuple[str, ...] = option(("paper2006",), "scenarios of the periodic evaluation")
@@ -142,6 +152,12 @@ class Args:
     verbose: int = option(0)
 
 
+TUPLE_ARGS = ("net_arch", "eval_scenarios", "policy_fields", "set")
+"""The arguments that take several values."""
+TUPLE_DEFAULTS = {"set": ()}
+"""Values of :data:`TUPLE_ARGS` for an ``args.json`` of an earlier version that lacks them (else ``("all",)``)."""
+
+
 # --------------------------------------------------------------------------- arguments
 def _parse_value(kind: str) -> Callable[[str], Any]:
     if "float" in kind:
@@ -151,13 +167,23 @@ def _parse_value(kind: str) -> Callable[[str], Any]:
     return str
 
 
-def parse_args(argv: Sequence[str] | None = None) -> Args:
-    """Parse ``--flag value`` pairs into :class:`Args` (names with dashes)."""
-    parser = argparse.ArgumentParser(prog="python -m train.ppo", description=__doc__.split("\n\n")[0])
+def parse_args(
+    argv: Sequence[str] | None = None, defaults: Mapping[str, Any] | None = None, prog: str = "python -m train.ppo"
+) -> Args:
+    """Parse ``--flag value`` pairs into :class:`Args` (names with dashes).
+
+    ``defaults``: values that replace the fields' defaults (a sibling recipe's, e.g.
+    :mod:`train.ppo_scratch`); unknown names raise ValueError.
+    """
+    defaults = dict(defaults or {})
+    unknown = sorted(set(defaults) - {f.name for f in dataclasses.fields(Args)})
+    if unknown:
+        raise ValueError(f"unknown default(s) {unknown}: the names must be fields of train.ppo.Args")
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     for f in dataclasses.fields(Args):
         flag = "--" + f.name.replace("_", "-")
         kind = str(f.type)
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        default = defaults.get(f.name, f.default)
         text = f"{f.metadata['help']} (default: {default})".strip()
         if kind == "bool":
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=text)
@@ -168,7 +194,7 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
             parser.add_argument(flag, type=_parse_value(kind), default=default, help=text)
     ns = parser.parse_args(argv)
     values = {f.name: getattr(ns, f.name) for f in dataclasses.fields(Args)}
-    for name in ("net_arch", "eval_scenarios", "policy_fields"):
+    for name in TUPLE_ARGS:
         values[name] = tuple(values[name])
     args = Args(**values)
     if args.action_mode not in ("velocity", "residual"):
@@ -203,6 +229,19 @@ def scenario_overrides(args: Args, evaluation: bool = False) -> dict[str, Any]:
     return {} if max_time is None else {"max_time": max_time}
 
 
+def scenario_config(scenario: str, overrides: dict[str, Any], settings: Sequence[str] = ()):
+    """The config of ``scenario`` with keyword ``overrides`` (``make_config``), then the ``KEY=VALUE`` ``settings``."""
+    import usv_formation_env as usv
+    from usv_formation_env.config import apply_overrides
+
+    return apply_overrides(usv.make_config(scenario, **overrides), list(settings))
+
+
+def training_config(args: Args):
+    """The config of the training episodes: ``--scenario`` with ``--max-time`` and ``--set``."""
+    return scenario_config(args.scenario, scenario_overrides(args), args.set)
+
+
 def make_training_env(args: Args, heldout: set[int], seed_offset: int = 0):
     """The SB3 VecEnv of the training scenario: ``num_envs * n_vessels`` slots of the batched env.
 
@@ -211,12 +250,11 @@ def make_training_env(args: Args, heldout: set[int], seed_offset: int = 0):
     import usv_formation_env as usv
 
     return usv.make_vec_env(
-        scenario=args.scenario,
+        config=training_config(args),
         num_envs=args.num_envs,
         action_mode=args.action_mode,
         seed=args.seed * 1_000_003 + seed_offset,
         exclude_seeds=heldout,
-        **scenario_overrides(args),
     )
 
 
@@ -246,11 +284,14 @@ def run_episodes(
     action_mode: str,
     seeds: Sequence[int],
     overrides: dict[str, Any],
+    settings: Sequence[str] = (),
 ) -> list[dict[str, Any]]:
     """Summaries of one episode per seed, all stepped as one batch (:func:`usv_formation_env.episodes.run_batch`).
 
     ``act`` maps observations (B, n, obs_dim) to actions (B, n, 2); None is NSB (zero
-    residuals, which reproduce NSB's episodes bit for bit in either action mode). Each
+    residuals, which reproduce NSB's episodes bit for bit in either action mode). The
+    episodes are those of ``scenario`` with the keyword ``overrides`` of ``make_config``
+    and then the ``KEY=VALUE`` ``settings`` (:func:`scenario_config`). Each
     summary holds the metrics of ``usv-formation evaluate`` and the last step's errors
     (:data:`usv_formation_env.episodes.LAST_STEP_METRICS`), and the seed.
     """
@@ -258,7 +299,8 @@ def run_episodes(
     from usv_formation_env.episodes import run_batch
 
     mode = "residual" if act is None else action_mode
-    batch = usv.batched_env(scenario=scenario, num_envs=len(seeds), action_mode=mode, autoreset=True, **overrides)
+    config = scenario_config(scenario, overrides, settings)
+    batch = usv.batched_env(config=config, num_envs=len(seeds), action_mode=mode, autoreset=True)
     zeros = np.zeros((len(seeds), batch.n_vessels, 2), dtype=np.float32)
 
     def policy(obs: np.ndarray) -> np.ndarray:
@@ -333,8 +375,8 @@ def make_callbacks(args: Args, run_dir: Path, seeds: list[int], start_wall: floa
             rows = []
             for scenario in args.eval_scenarios:
                 if scenario not in nsb_cache:
-                    nsb_cache[scenario] = summarize(run_episodes(None, scenario, args.action_mode, seeds, overrides))
-                stats = summarize(run_episodes(self._act, scenario, args.action_mode, seeds, overrides))
+                    nsb_cache[scenario] = summarize(run_episodes(None, scenario, args.action_mode, seeds, overrides, args.set))
+                stats = summarize(run_episodes(self._act, scenario, args.action_mode, seeds, overrides, args.set))
                 nsb = nsb_cache[scenario]
                 for key, value in stats.items():
                     self.logger.record(f"eval/{scenario}/{key}", value)
@@ -385,9 +427,7 @@ def make_callbacks(args: Args, run_dir: Path, seeds: list[int], start_wall: floa
 
 
 def _n_vessels(args: Args) -> int:
-    import usv_formation_env as usv
-
-    return usv.make_config(args.scenario, **scenario_overrides(args)).n_vessels
+    return training_config(args).n_vessels
 
 
 def last_checkpoint(run_dir: Path) -> tuple[Path, Path | None, int] | None:
@@ -411,8 +451,8 @@ RESUME_OVERRIDES = ("total_timesteps", "progress_bar", "verbose", "eval_freq", "
 def resumed_args(args: Args, run_dir: Path) -> Args:
     """The stored arguments of the run in ``run_dir`` with :data:`RESUME_OVERRIDES` from ``args``."""
     stored = json.loads((run_dir / "args.json").read_text())
-    for name in ("net_arch", "eval_scenarios", "policy_fields"):
-        stored[name] = tuple(stored.get(name, ("all",)))
+    for name in TUPLE_ARGS:
+        stored[name] = tuple(stored.get(name, TUPLE_DEFAULTS.get(name, ("all",))))
     stored.update({name: getattr(args, name) for name in RESUME_OVERRIDES})
     return Args(**stored)
 
@@ -426,8 +466,9 @@ def _wall_time_at(eval_csv: Path, steps: int) -> float:
 
 
 # --------------------------------------------------------------------------- main
-def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_args(argv)
+def main(argv: Sequence[str] | None = None, defaults: Mapping[str, Any] | None = None, prog: str = "python -m train.ppo") -> int:
+    """Train (see the module docstring); ``defaults`` and ``prog`` as :func:`parse_args`."""
+    args = parse_args(argv, defaults, prog)
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -452,7 +493,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     # A resumed run draws new training episodes (its seed stream is offset by the step count).
     raw = make_training_env(args, set(seeds), seed_offset=0 if resume is None else resume[2])
     env_throughput = measure_env_throughput(raw, args.throughput_seconds)
-    venv = VecMonitor(raw)
+    venv = VecMonitor(raw)  # below the shaping: the logged episode returns are the team reward's
+    if args.shaping > 0:
+        from train.shaping import SlotProgressShaping
+
+        venv = SlotProgressShaping(venv, raw.batch.observation_layout, args.shaping, args.gamma)
     if resume is not None and resume[1] is not None:
         venv = VecNormalize.load(str(resume[1]), venv)
         venv.training = True
@@ -509,12 +554,11 @@ def policy_kwargs(args: Args) -> dict[str, Any]:
     if fields == ("auto",):
         fields = ("fleet",) if args.action_mode == "residual" else ("all",)
     if fields != ("all",):
-        import usv_formation_env as usv
         from baselines.ppo_features import FLEET_FIELDS, FieldSelector
         from usv_formation_env.observation import observation_layout
 
         names = FLEET_FIELDS if fields == ("fleet",) else fields
-        config = usv.make_config(args.scenario)
+        config = training_config(args)
         layout = observation_layout(config.env, include_nsb=args.action_mode == "residual")
         names = tuple(n for n in names if n in layout.names or not n.startswith("nsb_"))  # nsb_* only in residual mode
         kwargs["features_extractor_class"] = FieldSelector

@@ -330,14 +330,20 @@ class BatchedFleetEnv:
         return self._nsb_entry()[1]
 
     def nsb_action(self) -> np.ndarray:
-        """The velocity actions of the NSB baseline for the current state, float32 (B, n, 2)."""
+        """The velocity actions of the NSB baseline for the current state, float32 (B, n, 2).
+
+        In the frame of ``EnvConfig.action_frame``: in the heading frame, the NSB command
+        rotated by R(psi)^T before it is scaled and saturated.
+        """
+        if self.config.env.action_frame == "heading":
+            return velocity_to_action(self.nsb_guidance().velocity, self.config.env.velocity_scale, self._action_headings())
         return self._nsb_entry()[2]
 
     def observations(self) -> np.ndarray:
         """Observations of the current state, float32 (B, n, D)."""
         nsb = None
         if self.action_mode == "residual":
-            nsb = action_to_velocity(self.nsb_action(), self.config.env.velocity_scale)
+            nsb = action_to_velocity(self._nsb_entry()[2], self.config.env.velocity_scale)
         sim, state = self.simulation, self.fleet_state
         sigma_bd, sigma_dot_bd = sim.barycenter_reference(state.time) if self._reference is None else self._reference
         return sim.backend.observations(self.observation_layout, state, sigma_bd, sigma_dot_bd, sim.world.obstacles, nsb)
@@ -455,12 +461,17 @@ class BatchedFleetEnv:
         expected = (self.num_envs, self.n_vessels, ACTION_SIZE)
         return check_action_array(actions, expected, "action array", "actions", f"(num_envs, n_vessels, 2) = {expected}")
 
+    def _action_headings(self) -> np.ndarray | None:
+        """Headings psi (rad, (B, n)) of the current state for heading-frame actions; None for NED actions."""
+        return self.fleet_state.eta[..., 2] if self.config.env.action_frame == "heading" else None
+
     def _decode(self, action: np.ndarray) -> tuple[np.ndarray, bool]:
         env = self.config.env
         if self.action_mode == "velocity":
-            return action_to_velocity(action, env.velocity_scale), False
+            return action_to_velocity(action, env.velocity_scale, self._action_headings()), False
         if self.action_mode == "residual":
-            return residual_to_velocity(self.nsb_action(), action, env.velocity_scale, env.residual_scale), False
+            nsb = self._nsb_entry()[2]
+            return residual_to_velocity(nsb, action, env.velocity_scale, env.residual_scale, self._action_headings()), False
         return action_to_thrust(action, env.thrust_surge_limit, env.thrust_yaw_limit), True
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:

@@ -788,6 +788,7 @@ class RewardConfig:
 
 
 ACTION_MODES = ("velocity", "residual", "thrust")
+ACTION_FRAMES = ("ned", "heading")
 COLLISION_HANDLING = ("penalize", "terminate")
 
 
@@ -801,7 +802,14 @@ class EnvConfig:
         action_mode: "velocity" (desired NED velocity, executed by the maneuvering
             controller), "residual" (added to the NSB command) or "thrust" (surge
             force and yaw moment, bypassing the maneuvering controller).
-        velocity_scale: speed of a velocity action of 1 along north or east, m/s.
+        action_frame: frame of the velocity action and of the residual action:
+            "ned" (north, east; the default) or "heading" (the vessel's heading frame,
+            x forward along the hull, y to starboard, the frame of the observations:
+            the command is R(psi) times the action). In the heading frame a policy that
+            steers a vessel towards its slot is linear in the observations; in NED it
+            needs the product of the heading and the slot vector. The thrust action is
+            in the body frame either way.
+        velocity_scale: speed of a velocity action of 1 along either axis of its frame, m/s.
             The paper's unit gains command tens of m/s while the fleet forms up (the
             formation error is tens of metres at the start) and in the funnel of
             ``paper2006``: the largest NSB command component over whole episodes has
@@ -826,6 +834,7 @@ class EnvConfig:
     """
 
     action_mode: Literal["velocity", "residual", "thrust"] = "velocity"
+    action_frame: Literal["ned", "heading"] = "ned"
     velocity_scale: float = 60.0
     residual_scale: float = 2.0
     thrust_surge_limit: float = 100.0
@@ -840,6 +849,7 @@ class EnvConfig:
     def __post_init__(self) -> None:
         owner = "EnvConfig"
         _choice(owner, "action_mode", self.action_mode, ACTION_MODES)
+        _choice(owner, "action_frame", self.action_frame, ACTION_FRAMES)
         _choice(owner, "collision_handling", self.collision_handling, COLLISION_HANDLING)
         for name in ("velocity_scale", "residual_scale", "thrust_surge_limit", "thrust_yaw_limit"):
             _positive(owner, name, getattr(self, name))
