@@ -5,7 +5,10 @@ A run directory of ``train/ppo.py`` (or a shipped copy of one) holds
 - ``final_model.zip``: the SB3 PPO model (one policy shared by every vessel);
 - ``final_vecnormalize.pkl``: the SB3 ``VecNormalize`` statistics the model was
   trained with (absent when the run did not normalise observations);
-- ``args.json``: the training arguments (action mode, scenario, ...).
+- ``args.json``: the training arguments (action mode, scenario, ...);
+- ``env_config.json``: the ``EnvConfig`` of the training episodes (runs of earlier
+  versions lack it), so that a policy refuses an env whose action frame, action units or
+  observation sizes differ from those it was trained with.
 
 :class:`PPOPolicy` applies the saved observation normalisation and acts
 deterministically (the mean of the Gaussian, clipped to the action box), so the same
@@ -25,11 +28,14 @@ import numpy as np
 
 from .base import Policy
 
-__all__ = ["MODEL_FILE", "NORMALIZE_FILE", "PPOPolicy", "SavedPPO", "resolve_model_path"]
+__all__ = ["ENV_CONFIG_FILE", "MATCHED_ENV_FIELDS", "MODEL_FILE", "NORMALIZE_FILE", "PPOPolicy", "SavedPPO", "resolve_model_path"]
 
 MODEL_FILE = "final_model.zip"
 NORMALIZE_FILE = "final_vecnormalize.pkl"
 ARGS_FILE = "args.json"
+ENV_CONFIG_FILE = "env_config.json"
+MATCHED_ENV_FIELDS = ("action_frame", "velocity_scale", "residual_scale", "k_nearest_vessels", "k_nearest_obstacles")
+"""``EnvConfig`` fields that must be the same in training and evaluation: they give the actions and observations their meaning."""
 
 
 def resolve_model_path(path: str | Path) -> tuple[Path, Path | None, dict[str, Any]]:
@@ -83,6 +89,10 @@ class SavedPPO:
             with open(self.normalize_path, "rb") as f:
                 self.normalizer = pickle.load(f)  # SB3 VecNormalize without its venv
         self.action_mode: str | None = self.train_args.get("action_mode")
+        env_file = self.model_path.parent / ENV_CONFIG_FILE
+        if not env_file.is_file():
+            env_file = self.model_path.parent.parent / ENV_CONFIG_FILE
+        self.env_config: dict[str, Any] | None = json.loads(env_file.read_text()) if env_file.is_file() else None
         self.obs_dim = int(self.model.observation_space.shape[0])
 
     def normalize(self, observations: np.ndarray) -> np.ndarray:
@@ -133,6 +143,13 @@ class PPOPolicy(Policy):
                 f"the PPO model at {self.saved.model_path} was trained in action mode {mode!r}, "
                 f"the env is in {self.env.action_mode!r}: create the env with action_mode={mode!r}"
             )
+        trained = self.saved.env_config or {}
+        for name in MATCHED_ENV_FIELDS:
+            if name in trained and trained[name] != getattr(self.env.config.env, name):
+                raise ValueError(
+                    f"the PPO model at {self.saved.model_path} was trained with EnvConfig.{name}={trained[name]!r}, "
+                    f"the env has {getattr(self.env.config.env, name)!r}: evaluate it with --set env.{name}={trained[name]}"
+                )
 
     def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         agents = self._check_observations(observations)

@@ -107,7 +107,8 @@ class Args:
     set: tuple[str, ...] = option(
         (),
         "config overrides KEY=VALUE of the training and evaluation scenarios, as the CLI's --set "
-        "(usv_formation_env.config.apply_overrides), e.g. obstacles=[] env.velocity_scale=6.0",
+        "(usv_formation_env.config.apply_overrides), e.g. obstacles=[] env.velocity_scale=6.0; repeatable, "
+        "applied after a sibling recipe's",
     )
     learning_rate: float = option(1e-4)
     n_steps: int = option(64, "steps per slot per rollout")
@@ -187,6 +188,8 @@ def parse_args(
         text = f"{f.metadata['help']} (default: {default})".strip()
         if kind == "bool":
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=text)
+        elif f.name == "set":  # repeatable, and added to the defaults' overrides
+            parser.add_argument(flag, nargs="+", action="extend", default=list(default), help=text)
         elif kind.startswith("tuple"):
             item = int if "int" in kind else str
             parser.add_argument(flag, nargs="+", type=item, default=default, help=text)
@@ -457,6 +460,15 @@ def resumed_args(args: Args, run_dir: Path) -> Args:
     return Args(**stored)
 
 
+def write_run_files(args: Args, run_dir: Path) -> None:
+    """``args.json`` (the arguments) and ``env_config.json`` (the training episodes' ``EnvConfig``) of a run."""
+    from baselines.ppo import ENV_CONFIG_FILE
+
+    (run_dir / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2) + "\n")
+    env = dataclasses.asdict(training_config(args).env)
+    (run_dir / ENV_CONFIG_FILE).write_text(json.dumps(env, indent=2) + "\n")
+
+
 def _wall_time_at(eval_csv: Path, steps: int) -> float:
     """Training wall time of the run when it reached ``steps`` agent-steps (from its evaluation log)."""
     if not eval_csv.exists():
@@ -488,7 +500,7 @@ def main(argv: Sequence[str] | None = None, defaults: Mapping[str, Any] | None =
     eval_seeds = seeds[: args.eval_episodes]
     run_dir.mkdir(parents=True, exist_ok=True)
     state_path = run_dir / "throughput.json"
-    (run_dir / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2) + "\n")
+    write_run_files(args, run_dir)
 
     # A resumed run draws new training episodes (its seed stream is offset by the step count).
     raw = make_training_env(args, set(seeds), seed_offset=0 if resume is None else resume[2])

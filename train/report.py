@@ -144,6 +144,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--seed", type=int, default=100100, help="first seed; consecutive (default: 100100, held out in training)"
     )
     parser.add_argument("--max-time", type=float, default=None, help="mission length override, s (smoke tests only)")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="config change for every scenario and policy, repeatable (the CLI's --set; e.g. env.action_frame=heading)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -151,7 +159,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     seeds = list(range(args.seed, args.seed + args.episodes))
     start = time.perf_counter()
     with progress_reporter("evaluating") as progress:
-        result = evaluate(policies, args.scenarios, seeds, max_time=args.max_time, progress=progress)
+        result = evaluate(policies, args.scenarios, seeds, max_time=args.max_time, overrides=args.overrides, progress=progress)
     elapsed = time.perf_counter() - start
     result.write_json(args.out / "evaluation.json")
     result.write_csv(args.out / "evaluation.csv")
