@@ -138,6 +138,11 @@ class Args:
         "weight of the training-only potential-based per-vessel progress term, 1/m of distance to the slot "
         "(train/shaping.py; 0: the team reward alone); evaluations always score the team reward",
     )
+    vessel_distance: float = option(
+        0.0,
+        "weight of the training-only per-vessel penalty on the distance to its own target, 1/m per step "
+        "(train/shaping.py; not potential-based: a local reward for credit assignment)",
+    )
     norm_obs: bool = option(True, "normalise observations with running statistics (saved with the model)")
     norm_reward: bool = option(True, "scale rewards by a running estimate of the return's std (training only)")
     eval_scenarios: tuple[str, ...] = option(("paper2006",), "scenarios of the periodic evaluation")
@@ -506,10 +511,11 @@ def main(argv: Sequence[str] | None = None, defaults: Mapping[str, Any] | None =
     raw = make_training_env(args, set(seeds), seed_offset=0 if resume is None else resume[2])
     env_throughput = measure_env_throughput(raw, args.throughput_seconds)
     venv = VecMonitor(raw)  # below the shaping: the logged episode returns are the team reward's
-    if args.shaping > 0:
+    if args.shaping > 0 or args.vessel_distance > 0:
         from train.shaping import SlotProgressShaping
 
-        venv = SlotProgressShaping(venv, raw.batch.observation_layout, args.shaping, args.gamma)
+        layout = raw.batch.observation_layout
+        venv = SlotProgressShaping(venv, layout, args.shaping, args.gamma, distance_weight=args.vessel_distance)
     if resume is not None and resume[1] is not None:
         venv = VecNormalize.load(str(resume[1]), venv)
         venv.training = True

@@ -1,18 +1,27 @@
-"""A training-only, per-vessel, potential-based shaping of the team reward (Ng, Harada & Russell 1999).
+"""Training-only, per-vessel terms added to the team reward: potential-based progress and distance to the target.
 
 Every vessel of an episode receives the same team reward (:mod:`usv_formation_env.reward`),
 so a vessel's own contribution to it is hidden among the others' (the credit-assignment
-problem of a shared reward). :class:`SlotProgressShaping` adds to slot k's reward the
-potential difference
+problem of a shared reward). :class:`SlotProgressShaping` adds to slot k's reward
 
-    F_k = gamma * Phi(o_k') - Phi(o_k),   Phi(o) = -weight * |slot + barycenter_error|,
+    F_k = gamma * Phi(o_k') - Phi(o_k) - distance_weight * D(o_k'),
+    Phi(o) = -weight * D(o),   D(o) = |slot + barycenter_error|,
 
 where ``slot + barycenter_error`` (m) is the vector from the vessel to its own target
-(its slot around the desired barycenter), read from the heading-frame observation. A
-potential-based term leaves the optimal policies of the discounted problem unchanged;
-it only tells each vessel, every step, whether it came nearer to its target. It is for
-training only: the monitor below it records the team return, and every evaluation
-scores the team reward alone.
+(its slot around the desired barycenter), read from the heading-frame observation.
+
+- The potential difference (Ng, Harada & Russell 1999) leaves the optimal policies of
+  the discounted problem unchanged; with a critic that fitted the shaped values
+  exactly it would leave the advantages unchanged too, so it helps only while the
+  critic is poor (it acts as a baseline that knows the distance to the slot).
+- The distance term is not potential-based: it changes the objective, to one in which
+  each vessel pays for its own distance to its target, a local reward for credit
+  assignment that agrees with the team's formation and barycenter terms (both vanish
+  exactly when every vessel is at its target) but not with its clearance and collision
+  terms, which stay in the team reward.
+
+Both are for training only: the monitor below the wrapper records the team return,
+and every evaluation scores the team reward alone.
 """
 
 from __future__ import annotations
@@ -41,30 +50,31 @@ class SlotProgressShaping(VecEnvWrapper):
     Args:
         venv: the vessel-slot VecEnv (raw observations, before any normalisation).
         layout: its observation layout (``venv.batch.observation_layout``).
-        weight: reward per metre of distance to the target, 1/m (0 adds nothing).
+        weight: of the potential, reward per metre of distance to the target, 1/m (0 adds nothing).
         gamma: the learner's discount.
+        distance_weight: penalty per metre of distance to the target after each step, 1/m.
     """
 
-    def __init__(self, venv: VecEnv, layout: Layout, weight: float, gamma: float) -> None:
+    def __init__(self, venv: VecEnv, layout: Layout, weight: float, gamma: float, distance_weight: float = 0.0) -> None:
         super().__init__(venv)
-        if not weight >= 0.0:
-            raise ValueError(f"shaping weight={weight!r} is invalid: must be >= 0 (reward per metre to the slot)")
+        for name, value in (("weight", weight), ("distance_weight", distance_weight)):
+            if not value >= 0.0:
+                raise ValueError(f"shaping {name}={value!r} is invalid: must be >= 0 (reward per metre to the slot)")
         self.layout, self.weight, self.gamma = layout, float(weight), float(gamma)
+        self.distance_weight = float(distance_weight)
         self._potential = np.zeros(self.num_envs)
-
-    def _phi(self, observations: np.ndarray) -> np.ndarray:
-        return -self.weight * target_distance(observations, self.layout)
 
     def reset(self) -> VecEnvObs:
         observations = self.venv.reset()
-        self._potential = self._phi(observations)
+        self._potential = -self.weight * target_distance(observations, self.layout)
         return observations
 
     def step_wait(self) -> VecEnvStepReturn:
         observations, rewards, dones, infos = self.venv.step_wait()
-        after = self._phi(observations)
+        distance = target_distance(observations, self.layout)
+        reached = distance.copy()  # the distance the step reached: of the terminal observation where an episode ended
         for k in np.flatnonzero(dones):
-            after[k] = self._phi(infos[k]["terminal_observation"])
-        shaped = rewards + (self.gamma * after - self._potential).astype(np.float32)
-        self._potential = self._phi(observations)
-        return observations, shaped, dones, infos
+            reached[k] = target_distance(infos[k]["terminal_observation"], self.layout)
+        extra = -self.gamma * self.weight * reached - self._potential - self.distance_weight * reached
+        self._potential = -self.weight * distance
+        return observations, rewards + extra.astype(np.float32), dones, infos

@@ -65,15 +65,19 @@ def test_shaping_is_the_potential_difference_and_the_monitor_sees_the_team_rewar
     raw = make_training_env(args, heldout=set())
     layout = raw.batch.observation_layout
     monitor = VecMonitor(raw)
-    shaped = SlotProgressShaping(monitor, layout, weight=0.5, gamma=0.9)
+    shaped = SlotProgressShaping(monitor, layout, weight=0.5, gamma=0.9, distance_weight=0.1)
     obs = shaped.reset()
     actions = np.zeros((shaped.num_envs, 2), dtype=np.float32)
+    team_total = np.zeros(shaped.num_envs)
     for _ in range(3):
         before = -0.5 * target_distance(obs, layout)
         obs, rewards, _, _ = shaped.step(actions)
         team = np.repeat(_team(raw), raw.n_vessels)
-        after = -0.5 * target_distance(obs, layout)
-        np.testing.assert_allclose(rewards, team + 0.9 * after - before, rtol=1e-5, atol=1e-5)
+        distance = target_distance(obs, layout)
+        np.testing.assert_allclose(rewards, team - 0.9 * 0.5 * distance - before - 0.1 * distance, rtol=1e-5, atol=1e-5)
+        team_total += team
+    # the monitor below the wrapper counts the team reward only
+    np.testing.assert_allclose(monitor.episode_returns, team_total, rtol=1e-5)
 
 
 def _team(raw) -> np.ndarray:
