@@ -128,6 +128,12 @@ class Args:
         "initial log std of the Gaussian policy (default: -1.5 in residual mode, a 0.45 m/s spread, and -0.5 in velocity mode)",
     )
     net_arch: tuple[int, ...] = option((64, 64), "hidden layers of the actor and of the critic")
+    use_sde: bool = option(
+        False,
+        "generalised state-dependent exploration (SB3 gSDE): noise that is a function of the state, redrawn every "
+        "--sde-sample-freq steps, instead of white noise every step",
+    )
+    sde_sample_freq: int = option(-1, "steps between redraws of the gSDE noise (-1: once per rollout)")
     policy_fields: tuple[str, ...] = option(
         ("auto",),
         "observation fields the networks see: all, fleet (baselines.ppo_features.FLEET_FIELDS) or field names; "
@@ -142,6 +148,11 @@ class Args:
         0.0,
         "weight of the training-only per-vessel penalty on the distance to its own target, 1/m per step "
         "(train/shaping.py; not potential-based: a local reward for credit assignment)",
+    )
+    action_repeat: int = option(
+        1,
+        "training only: guidance steps each action is held for, rewards summed (train/shaping.py ActionRepeat); "
+        "--gamma is then per decision; evaluations act every step",
     )
     norm_obs: bool = option(True, "normalise observations with running statistics (saved with the model)")
     norm_reward: bool = option(True, "scale rewards by a running estimate of the return's std (training only)")
@@ -515,7 +526,12 @@ def main(argv: Sequence[str] | None = None, defaults: Mapping[str, Any] | None =
         from train.shaping import SlotProgressShaping
 
         layout = raw.batch.observation_layout
-        venv = SlotProgressShaping(venv, layout, args.shaping, args.gamma, distance_weight=args.vessel_distance)
+        step_gamma = args.gamma ** (1.0 / args.action_repeat)  # the discount of one guidance step
+        venv = SlotProgressShaping(venv, layout, args.shaping, step_gamma, distance_weight=args.vessel_distance)
+    if args.action_repeat > 1:
+        from train.shaping import ActionRepeat
+
+        venv = ActionRepeat(venv, args.action_repeat)
     if resume is not None and resume[1] is not None:
         venv = VecNormalize.load(str(resume[1]), venv)
         venv.training = True
@@ -606,6 +622,8 @@ def build_model(args: Args, venv: Any) -> Any:
         vf_coef=args.vf_coef,
         max_grad_norm=args.max_grad_norm,
         target_kl=args.target_kl,
+        use_sde=args.use_sde,
+        sde_sample_freq=args.sde_sample_freq,
         policy_kwargs=policy_kwargs(args),
         tensorboard_log=str(Path(args.run_dir) / "tb"),
         device="cpu",

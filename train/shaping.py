@@ -21,7 +21,8 @@ where ``slot + barycenter_error`` (m) is the vector from the vessel to its own t
   terms, which stay in the team reward.
 
 Both are for training only: the monitor below the wrapper records the team return,
-and every evaluation scores the team reward alone.
+and every evaluation scores the team reward alone. :class:`ActionRepeat` (training
+only too) holds each action for several guidance steps.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepR
 
 from usv_formation_env.observation import Layout
 
-__all__ = ["TARGET_FIELDS", "SlotProgressShaping", "target_distance"]
+__all__ = ["TARGET_FIELDS", "ActionRepeat", "SlotProgressShaping", "target_distance"]
 
 TARGET_FIELDS = ("slot_x", "slot_y", "barycenter_error_x", "barycenter_error_y")
 """The observation fields of a vessel's target vector, in the order :func:`target_distance` reads them."""
@@ -78,3 +79,48 @@ class SlotProgressShaping(VecEnvWrapper):
         extra = -self.gamma * self.weight * reached - self._potential - self.distance_weight * reached
         self._potential = -self.weight * distance
         return observations, rewards + extra.astype(np.float32), dones, infos
+
+
+class ActionRepeat(VecEnvWrapper):
+    """Each action held for ``repeat`` env steps, their rewards summed (training only; "frame skip").
+
+    A decision then spans ``repeat`` guidance steps (0.1 s each): the learner's horizon
+    in decisions shrinks by that factor and each exploratory action lasts long enough
+    for the vessel to respond to it (the surge loop's time constant is 0.6 s, the yaw
+    loop's slower). A slot whose episode ends inside the repeat reports it at once: its
+    done flag, its terminal observation and its last reward are those of that step, and
+    the new episode that starts there receives the same action for the remaining inner
+    steps (their rewards are not added). Evaluations step the policy every guidance
+    step.
+
+    Args:
+        venv: the VecEnv to step.
+        repeat: env steps per decision (1: the env itself).
+    """
+
+    def __init__(self, venv: VecEnv, repeat: int) -> None:
+        if int(repeat) != repeat or repeat < 1:
+            raise ValueError(f"action repeat={repeat!r} is invalid: must be an integer >= 1 (env steps per decision)")
+        super().__init__(venv)
+        self.repeat = int(repeat)
+        self._actions: np.ndarray | None = None
+
+    def reset(self) -> VecEnvObs:
+        return self.venv.reset()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self) -> VecEnvStepReturn:
+        total = np.zeros(self.num_envs, dtype=np.float32)
+        ended = np.zeros(self.num_envs, dtype=bool)
+        kept: list[dict] = [{} for _ in range(self.num_envs)]
+        for _ in range(self.repeat):
+            observations, rewards, dones, infos = self.venv.step(self._actions)
+            total += np.where(ended, np.float32(0.0), rewards)
+            for k in np.flatnonzero(dones & ~ended):
+                kept[k] = infos[k]
+            ended |= dones
+            if ended.all():
+                break
+        return observations, total, ended, kept

@@ -132,3 +132,25 @@ def test_behaviour_cloning_writes_a_ppo_run_directory(tmp_path):
     assert result["samples"] == 10 * 4 * 8
     saved = SavedPPO(tmp_path / "clone")
     assert saved.act(np.zeros((3, saved.obs_dim), dtype=np.float32)).shape == (3, 2)
+
+
+def test_action_repeat_sums_the_rewards_and_reports_an_episode_end_at_once():
+    from train.shaping import ActionRepeat
+
+    args = parse_args(["--action-mode", "velocity", "--num-envs", "2", "--max-time", "1.0", *PROXY])
+    raw, reference = make_training_env(args, heldout=set()), make_training_env(args, heldout=set())
+    repeated = ActionRepeat(VecMonitor(raw), 3)
+    repeated.reset()
+    reference.reset()
+    actions = np.full((repeated.num_envs, 2), 0.3, dtype=np.float32)
+    expected = []
+    for _ in range(10):  # the 1 s episode: 10 guidance steps
+        _, rewards, dones, infos = reference.step(actions)
+        expected.append(rewards)
+    for decision in range(4):  # 3 + 3 + 3 + 1 steps: the episode ends in the first inner step of the 4th
+        _, rewards, dones, infos = repeated.step(actions)
+        np.testing.assert_allclose(rewards, np.sum(expected[3 * decision : 3 * decision + 3], axis=0), rtol=1e-6)
+        assert dones.all() == (decision == 3)
+    assert all("terminal_observation" in info and "episode" in info for info in infos)
+    with pytest.raises(ValueError, match=r"action repeat=0 is invalid"):
+        ActionRepeat(raw, 0)
