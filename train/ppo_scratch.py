@@ -10,14 +10,22 @@ What differs from ``python -m train.ppo --action-mode velocity``:
 - ``--set env.action_frame=heading``: the velocity action in the vessel's heading frame,
   the observations' frame, so that steering towards the slot is linear in the
   observation (``EnvConfig.action_frame``); a ``--set`` given adds to it.
-- ``--shaping``: a per-vessel potential-based progress term towards the vessel's own
-  target (``train/shaping.py``), for training only; every evaluation scores the team
-  reward alone.
-- the discount, GAE lambda, network, batch, spread and learning rate of :data:`SCRATCH_DEFAULTS`.
+- ``--action-repeat 5``: each decision is held for 5 guidance steps (0.5 s) in training,
+  so exploration lasts long enough for the vessel to respond and the horizon counts 200
+  decisions per 100 s instead of 1,000; ``--gamma 0.97`` is per decision (a 16 s horizon).
+  The budget (``--total-timesteps``) and the logs count decisions; the evaluations act
+  every guidance step.
+- ``--vessel-distance 0.1``: each vessel also pays 0.1 per metre of its own distance to
+  its target per guidance step, a local reward for credit assignment, and ``--shaping 1``
+  adds the potential-based progress towards it (``train/shaping.py``); both are for
+  training only: every evaluation scores the team reward alone.
+- ``--learning-rate 1e-3 --clip-range 0.2``, 10 epochs of minibatches of 2,048: with the
+  residual recipe's 3e-4 / 0.1 the policy moved by a KL of 0.001 per update and learnt
+  nothing visible in 2 M guidance steps.
 
 Usage::
 
-    python -m train.ppo_scratch --scenario open_water --total-timesteps 8000000
+    python -m train.ppo_scratch --scenario open_water --total-timesteps 2000000
     usv-formation evaluate --policy nsb --policy ppo:runs/open_water__velocity__seed0 --scenario open_water \\
         --set env.action_frame=heading
 """
@@ -33,17 +41,22 @@ from train import ppo
 SCRATCH_DEFAULTS = {
     "action_mode": "velocity",
     "set": ("env.action_frame=heading",),
-    "gamma": 0.99,
+    "action_repeat": 5,
+    "vessel_distance": 0.1,
+    "shaping": 1.0,
+    "gamma": 0.97,
     "gae_lambda": 0.95,
+    "learning_rate": 1e-3,
+    "clip_range": 0.2,
+    "n_steps": 32,
+    "batch_size": 2048,
+    "n_epochs": 10,
+    "num_envs": 32,
     "net_arch": (128, 128),
     "log_std_init": -1.0,
-    "num_envs": 32,
-    "batch_size": 8192,
-    "learning_rate": 3e-4,
-    "shaping": 1.0,
     "policy_fields": ("all",),
-    "eval_freq": 1_000_000,
-    "checkpoint_freq": 2_000_000,
+    "eval_freq": 200_000,
+    "checkpoint_freq": 1_000_000,
 }
 """The recipe's defaults (fields of :class:`train.ppo.Args`)."""
 

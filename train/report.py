@@ -132,6 +132,41 @@ def plot_learning_curves(models: Sequence[Path], path: Path) -> None:
     plt.close(fig)
 
 
+def overlay_learning_curves(models: Sequence[Path], path: Path, scenario: str, title: str) -> None:
+    """Held-out return of several runs on one scenario in one plot, against guidance steps, with NSB's line.
+
+    The x axis counts vessel guidance steps (SB3's timesteps times the run's
+    ``action_repeat``), so runs with and without action repeat compare at equal simulation
+    work; the y axis is symmetric-logarithmic, returns spanning -10,000 to NSB's tens.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from train.ppo import read_evaluations
+
+    fig, ax = plt.subplots(figsize=(8.0, 4.8))
+    nsb = None
+    for i, model in enumerate(models):
+        rows = [r for r in read_evaluations(model / "evaluations.csv") if r["scenario"] == scenario]
+        repeat = json.loads((model / "args.json").read_text()).get("action_repeat", 1)
+        steps = np.array([int(r["timesteps"]) for r in rows]) * repeat / 1e6
+        ax.plot(steps, [float(r["mean_return"]) for r in rows], marker="o", ms=3, color=f"C{i % 10}", label=model.name)
+        nsb = float(rows[0]["nsb_mean_return"])
+    if nsb is not None:
+        ax.axhline(nsb, color="k", ls="--", lw=1, label=f"NSB, same seeds ({nsb:.1f})")
+    ax.set_yscale("symlog", linthresh=100.0)
+    ax.set_xlabel("vessel guidance steps (millions)")
+    ax.set_ylabel("mean return on held-out seeds")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from usv_formation_env.cli import progress_reporter
     from usv_formation_env.evaluation import evaluate
