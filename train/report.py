@@ -146,7 +146,7 @@ def overlay_learning_curves(models: Sequence[Path], path: Path, scenario: str, t
 
     from train.ppo import read_evaluations
 
-    fig, ax = plt.subplots(figsize=(8.0, 4.8))
+    fig, ax = plt.subplots(figsize=(10.0, 4.8))
     nsb = None
     for i, model in enumerate(models):
         rows = [r for r in read_evaluations(model / "evaluations.csv") if r["scenario"] == scenario]
@@ -161,7 +161,7 @@ def overlay_learning_curves(models: Sequence[Path], path: Path, scenario: str, t
     ax.set_ylabel("mean return on held-out seeds")
     ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
