@@ -11,11 +11,18 @@ import pytest
 
 import usv_formation_env as usv
 from baselines.ppo import PPOPolicy, SavedPPO
+from usv_formation_env.config import apply_overrides
 from usv_formation_env.evaluation import evaluate
 
 MODELS = Path(__file__).resolve().parents[2] / "train" / "models"
 SHIPPED = sorted(p for p in MODELS.glob("*") if (p / "final_model.zip").is_file())
-RESULTS = MODELS / "reference" / "evaluation.csv"
+RESULTS = sorted(MODELS.glob("*reference*/evaluation.csv"))
+"""The published held-out evaluations: ``reference/`` (the first two models) and ``scratch_reference_<scenario>/``."""
+
+
+def _settings(path: Path) -> list[str]:
+    """The ``KEY=VALUE`` config overrides the model was trained with (``--set``; none for earlier runs)."""
+    return list(json.loads((path / "args.json").read_text()).get("set", []))
 
 
 def test_models_are_shipped():
@@ -30,7 +37,8 @@ def test_models_are_shipped():
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
 def test_shipped_model_acts_deterministically_in_its_mode(path):
     saved = SavedPPO(path)
-    env = usv.parallel_env("paper2006", action_mode=saved.action_mode, max_time=2.0)
+    env = usv.make_config("paper2006", max_time=2.0)
+    env = usv.parallel_env(config=apply_overrides(env, _settings(path)), action_mode=saved.action_mode)
     policy = PPOPolicy(env, saved)
     obs, _ = env.reset(seed=100100)
     first = policy(obs)
@@ -41,8 +49,11 @@ def test_shipped_model_acts_deterministically_in_its_mode(path):
 
 def _published(path: Path) -> dict[str, dict[int, float]]:
     """The returns of ``path``'s model in the published evaluation: ``{scenario: {seed: return}}``."""
-    with open(RESULTS, newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r["policy"].rstrip("/").endswith(path.name)]
+    rows = []
+    for results in RESULTS:
+        if results.is_file():
+            with open(results, newline="") as f:
+                rows += [r for r in csv.DictReader(f) if r["policy"].rstrip("/").endswith(path.name)]
     assert rows, f"{RESULTS} has no episodes of {path.name}"
     published: dict[str, dict[int, float]] = {}
     for row in rows:
@@ -77,7 +88,8 @@ def _evaluations():
     def get(path: Path, scenario: str) -> list[dict]:
         if (path, scenario) not in cache:
             seeds = sorted(_published(path)[scenario])[:SUBSET]
-            cache[(path, scenario)] = evaluate([f"ppo:{path}"], [scenario], seeds).episodes[scenario][f"ppo:{path}"]
+            result = evaluate([f"ppo:{path}"], [scenario], seeds, overrides=_settings(path))
+            cache[(path, scenario)] = result.episodes[scenario][f"ppo:{path}"]
         return cache[(path, scenario)]
 
     return get
@@ -88,7 +100,7 @@ def test_shipped_model_evaluates_identically_twice(path, evaluations):
     """Same machine, same seed: a freshly loaded model's episode equals the earlier one in every metric, exactly."""
     scenario = json.loads((path / "args.json").read_text())["scenario"]
     seed = sorted(_published(path)[scenario])[0]
-    again = evaluate([f"ppo:{path}"], [scenario], [seed]).episodes[scenario][f"ppo:{path}"][0]
+    again = evaluate([f"ppo:{path}"], [scenario], [seed], overrides=_settings(path)).episodes[scenario][f"ppo:{path}"][0]
     assert again == evaluations(path, scenario)[0]
 
 
