@@ -37,7 +37,7 @@ def test_models_are_shipped():
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
 def test_shipped_model_acts_deterministically_in_its_mode(path):
     saved = SavedPPO(path)
-    env = usv.make_config("paper2006", max_time=2.0)
+    env = usv.make_config(json.loads((path / "args.json").read_text())["scenario"], max_time=2.0)
     env = usv.parallel_env(config=apply_overrides(env, _settings(path)), action_mode=saved.action_mode)
     policy = PPOPolicy(env, saved)
     obs, _ = env.reset(seed=100100)
