@@ -1,0 +1,126 @@
+"""Training-only, per-vessel terms added to the team reward: potential-based progress and distance to the target.
+
+Every vessel of an episode receives the same team reward (:mod:`usv_formation_env.reward`),
+so a vessel's own contribution to it is hidden among the others' (the credit-assignment
+problem of a shared reward). :class:`SlotProgressShaping` adds to slot k's reward
+
+    F_k = gamma * Phi(o_k') - Phi(o_k) - distance_weight * D(o_k'),
+    Phi(o) = -weight * D(o),   D(o) = |slot + barycenter_error|,
+
+where ``slot + barycenter_error`` (m) is the vector from the vessel to its own target
+(its slot around the desired barycenter), read from the heading-frame observation.
+
+- The potential difference (Ng, Harada & Russell 1999) leaves the optimal policies of
+  the discounted problem unchanged; with a critic that fitted the shaped values
+  exactly it would leave the advantages unchanged too, so it helps only while the
+  critic is poor (it acts as a baseline that knows the distance to the slot).
+- The distance term is not potential-based: it changes the objective, to one in which
+  each vessel pays for its own distance to its target, a local reward for credit
+  assignment that agrees with the team's formation and barycenter terms (both vanish
+  exactly when every vessel is at its target) but not with its clearance and collision
+  terms, which stay in the team reward.
+
+Both are for training only: the monitor below the wrapper records the team return,
+and every evaluation scores the team reward alone. :class:`ActionRepeat` (training
+only too) holds each action for several guidance steps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
+
+from usv_formation_env.observation import Layout
+
+__all__ = ["TARGET_FIELDS", "ActionRepeat", "SlotProgressShaping", "target_distance"]
+
+TARGET_FIELDS = ("slot_x", "slot_y", "barycenter_error_x", "barycenter_error_y")
+"""The observation fields of a vessel's target vector, in the order :func:`target_distance` reads them."""
+
+
+def target_distance(observations: np.ndarray, layout: Layout) -> np.ndarray:
+    """|slot + barycenter_error|, m, (...), of observations (..., D) in the order of ``layout``."""
+    slot_x, slot_y, error_x, error_y = (observations[..., layout.index(name)].astype(float) for name in TARGET_FIELDS)
+    return np.hypot(slot_x + error_x, slot_y + error_y)
+
+
+class SlotProgressShaping(VecEnvWrapper):
+    """Adds ``gamma * Phi(o') - Phi(o)`` to each slot's reward (see the module docstring).
+
+    Args:
+        venv: the vessel-slot VecEnv (raw observations, before any normalisation).
+        layout: its observation layout (``venv.batch.observation_layout``).
+        weight: of the potential, reward per metre of distance to the target, 1/m (0 adds nothing).
+        gamma: the learner's discount.
+        distance_weight: penalty per metre of distance to the target after each step, 1/m.
+    """
+
+    def __init__(self, venv: VecEnv, layout: Layout, weight: float, gamma: float, distance_weight: float = 0.0) -> None:
+        super().__init__(venv)
+        for name, value in (("weight", weight), ("distance_weight", distance_weight)):
+            if not value >= 0.0:
+                raise ValueError(f"shaping {name}={value!r} is invalid: must be >= 0 (reward per metre to the slot)")
+        self.layout, self.weight, self.gamma = layout, float(weight), float(gamma)
+        self.distance_weight = float(distance_weight)
+        self._potential = np.zeros(self.num_envs)
+
+    def reset(self) -> VecEnvObs:
+        observations = self.venv.reset()
+        self._potential = -self.weight * target_distance(observations, self.layout)
+        return observations
+
+    def step_wait(self) -> VecEnvStepReturn:
+        observations, rewards, dones, infos = self.venv.step_wait()
+        distance = target_distance(observations, self.layout)
+        reached = distance.copy()  # the distance the step reached: of the terminal observation where an episode ended
+        for k in np.flatnonzero(dones):
+            reached[k] = target_distance(infos[k]["terminal_observation"], self.layout)
+        extra = -self.gamma * self.weight * reached - self._potential - self.distance_weight * reached
+        self._potential = -self.weight * distance
+        return observations, rewards + extra.astype(np.float32), dones, infos
+
+
+class ActionRepeat(VecEnvWrapper):
+    """Each action held for ``repeat`` env steps, their rewards summed (training only; "frame skip").
+
+    A decision then spans ``repeat`` guidance steps (0.1 s each): the learner's horizon
+    in decisions shrinks by that factor and each exploratory action lasts long enough
+    for the vessel to respond to it (the surge loop's time constant is 0.6 s, the yaw
+    loop's slower). A slot whose episode ends inside the repeat reports it at once: its
+    done flag, its terminal observation and its last reward are those of that step, and
+    the new episode that starts there receives the same action for the remaining inner
+    steps (their rewards are not added). Evaluations step the policy every guidance
+    step.
+
+    Args:
+        venv: the VecEnv to step.
+        repeat: env steps per decision (1: the env itself).
+    """
+
+    def __init__(self, venv: VecEnv, repeat: int) -> None:
+        if int(repeat) != repeat or repeat < 1:
+            raise ValueError(f"action repeat={repeat!r} is invalid: must be an integer >= 1 (env steps per decision)")
+        super().__init__(venv)
+        self.repeat = int(repeat)
+        self._actions: np.ndarray | None = None
+
+    def reset(self) -> VecEnvObs:
+        return self.venv.reset()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self) -> VecEnvStepReturn:
+        total = np.zeros(self.num_envs, dtype=np.float32)
+        ended = np.zeros(self.num_envs, dtype=bool)
+        kept: list[dict] = [{} for _ in range(self.num_envs)]
+        for _ in range(self.repeat):
+            observations, rewards, dones, infos = self.venv.step(self._actions)
+            total += np.where(ended, np.float32(0.0), rewards)
+            for k in np.flatnonzero(dones & ~ended):
+                kept[k] = infos[k]
+            ended |= dones
+            if ended.all():
+                break
+        return observations, total, ended, kept
