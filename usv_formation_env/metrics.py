@@ -32,6 +32,7 @@ from .vecmath import hypot
 
 __all__ = [
     "SURGE_FORCE_REF_N",
+    "TALLY_TOTALS",
     "YAW_MOMENT_REF_NM",
     "EpisodeTally",
     "barycenter_error",
@@ -90,6 +91,10 @@ def contact_onset(contact, previous):
     return np.logical_and(contact, np.logical_not(previous))
 
 
+TALLY_TOTALS = ("collisions", "clearance_violations", "min_clearance_m", "control_effort_sum")
+"""The running totals of :class:`EpisodeTally` that :func:`tally_step` returns, in its order."""
+
+
 def tally_step(
     collisions, clearance_violations, min_clearance, control_effort_sum, onsets, fleet_clearance, safe_distance, effort
 ):
@@ -97,7 +102,7 @@ def tally_step(
 
     ``onsets``: contact onsets in the step; ``fleet_clearance``: the fleet's smallest
     clearance in the step, m; ``effort``: the step's :func:`control_effort`. Returns
-    (collisions, clearance_violations, min_clearance_m, control_effort_sum).
+    the totals named by :data:`TALLY_TOTALS`, in that order.
     """
     return (
         collisions + onsets,
@@ -203,13 +208,9 @@ class EpisodeTally:
         self, totals: tuple[np.ndarray, ...], vessel_contact: np.ndarray, obstacle_contact: np.ndarray
     ) -> EpisodeTally:
         """The tally one step later: ``totals`` from :func:`tally_step`, the contacts of that step."""
-        collisions, clearance_violations, min_clearance, effort_sum = totals
         return EpisodeTally(
             steps=self.steps + 1,
-            collisions=collisions,
-            clearance_violations=clearance_violations,
-            min_clearance_m=min_clearance,
-            control_effort_sum=effort_sum,
+            **dict(zip(TALLY_TOTALS, totals, strict=True)),
             vessel_contact=vessel_contact,
             obstacle_contact=obstacle_contact,
         )
