@@ -168,7 +168,7 @@ def overlay_learning_curves(models: Sequence[Path], path: Path, scenario: str, t
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from usv_formation_env.cli import progress_reporter
+    from usv_formation_env.cli import add_set_argument, progress_reporter
     from usv_formation_env.evaluation import evaluate
 
     parser = argparse.ArgumentParser(prog="python -m train.report", description=__doc__.split("\n\n")[0])
@@ -179,13 +179,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--seed", type=int, default=100100, help="first seed; consecutive (default: 100100, held out in training)"
     )
     parser.add_argument("--max-time", type=float, default=None, help="mission length override, s (smoke tests only)")
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="config change for every scenario and policy, repeatable (the CLI's --set; e.g. env.action_frame=heading)",
+    add_set_argument(
+        parser, help="config change for every scenario and policy, repeatable (the CLI's --set; e.g. env.action_frame=heading)"
     )
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     args = parser.parse_args(argv)

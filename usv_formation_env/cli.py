@@ -130,16 +130,15 @@ def _write_json(path: Path, payload: Any) -> None:
     path.write_text(json.dumps(json_safe(payload), indent=2, allow_nan=False) + "\n")
 
 
-def _add_set_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="change a config field: a dotted path (guidance.activation, n_vessels, controller.k_p3) and a "
-        "JSON value or a bare string; repeatable",
-    )
+SET_HELP = (
+    "change a config field: a dotted path (guidance.activation, n_vessels, controller.k_p3) and a "
+    "JSON value or a bare string; repeatable"
+)
+
+
+def add_set_argument(parser: argparse.ArgumentParser, help: str = SET_HELP) -> None:
+    """``--set KEY=VALUE`` (repeatable) into ``overrides``, for :func:`~usv_formation_env.config.apply_overrides`."""
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=help)
 
 
 def _scenario_help(default: str) -> str:
@@ -163,7 +162,7 @@ def _add_reproduce_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=DEFAULT_SCENARIO, help=_scenario_help(DEFAULT_SCENARIO))
     parser.add_argument("--no-animation", action="store_true", help="skip mission.gif")
     _add_max_time_argument(parser)
-    _add_set_argument(parser)
+    add_set_argument(parser)
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
@@ -210,7 +209,7 @@ def _add_check_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=DEFAULT_SCENARIO, help=_scenario_help(DEFAULT_SCENARIO))
     parser.add_argument("--seeds", type=int, default=20, help="number of seeds (default: 20)")
     parser.add_argument("--first-seed", type=int, default=0, help="first seed; seeds are consecutive (default: 0)")
-    _add_set_argument(parser)
+    add_set_argument(parser)
     parser.add_argument("--json", type=Path, default=None, help="write per-seed results and the verdict as JSON")
 
 
@@ -291,7 +290,7 @@ def _add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--video-episodes", type=int, default=0, metavar="N", help="GIFs of the first N episodes of each policy")
     parser.add_argument("--video-dir", type=Path, default=None, help="directory of the GIFs (with --video-episodes)")
     _add_max_time_argument(parser)
-    _add_set_argument(parser)
+    add_set_argument(parser)
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
@@ -364,7 +363,7 @@ def _add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
         help="also measure this project's envs with usv_formation_env imported from the checkout at PATH, interleaved,"
         " and report this tree / baseline per measurement",
     )
-    _add_set_argument(parser)
+    add_set_argument(parser)
 
 
 def run_benchmark(args: argparse.Namespace) -> int:
