@@ -223,9 +223,43 @@ def test_quick_run_against_a_baseline_end_to_end(tmp_path):
     baseline = report["baseline"]
     assert set(baseline["comparison"]) == {"PettingZoo env, random", "PettingZoo env, NSB policy"}
     assert all(c["ratio"] > 0 and isinstance(c["within_tolerance"], bool) for c in baseline["comparison"].values())
+    for r in (*report["results"], *baseline["results"]):  # no chunk is slower than the sample it is part of
+        assert r["env_steps_per_s_best_chunk"] >= r["env_steps_per_s_max"] * (1 - 1e-9)
     pids = [pid for r in (*report["results"], *baseline["results"]) for pid in r["worker_pids"]]
     assert len(set(pids)) == 4
     text = "\n".join(lines)
     assert "PettingZoo env, random" in text and "targets:" in text and "issue" not in text
     assert "this tree / baseline tree" in text
     json.dumps(report, allow_nan=False)
+
+
+@pytest.mark.parametrize("steps", [3, 4, 5, 7, 101])
+def test_a_sample_splits_into_chunks_that_add_up_to_its_steps(steps):
+    sizes = benchmark.chunk_sizes(steps)
+    assert sum(sizes) == steps and len(sizes) == min(benchmark.SAMPLE_CHUNKS, steps)
+    assert max(sizes) - min(sizes) <= 1
+
+
+def _reply(rate: float, chunk_rates: list[float], steps: int = 10) -> dict:
+    sizes = benchmark.chunk_sizes(steps)
+    return {
+        "name": "fake", "batch": 1, "agents": 8, "steps": steps, "seconds": steps / rate, "pid": 1, "extra": {},
+        "chunk_seconds": [size / r for size, r in zip(sizes, chunk_rates)],
+    }  # fmt: skip
+
+
+def test_the_verdict_against_the_baseline_takes_the_fastest_chunks_not_the_medians():
+    m = benchmark.Measurement(label="fake", section="ours", kind="pettingzoo", key=("fake",), repeats=2)
+    quiet = [100.0, 100.0, 100.0, 100.0, 100.0]
+    disturbed = [60.0, 100.0, 70.0, 80.0, 90.0]  # a neighbour took part of the chunks
+    # This tree's samples met a loaded machine (medians 30 % down), its fastest chunks match the baseline's.
+    replies = [[[_reply(70.0, disturbed), _reply(70.0, disturbed)], [_reply(100.0, quiet), _reply(100.0, quiet)]]]
+    report = benchmark._baseline_report([m], replies, Path("/base"), log=lambda line: None)
+    fake = report["comparison"]["fake"]
+    assert fake["ratio"] == pytest.approx(0.7) and fake["best_chunk_ratio"] == pytest.approx(1.0)
+    assert fake["within_tolerance"] and report["within_tolerance"]
+    # Slower code: every chunk 10 % down, the verdict says so.
+    slow = [[[_reply(90.0, [90.0] * 5)] * 2, [_reply(100.0, quiet)] * 2]]
+    report = benchmark._baseline_report([m], slow, Path("/base"), log=lambda line: None)
+    assert report["comparison"]["fake"]["best_chunk_ratio"] == pytest.approx(0.9)
+    assert not report["within_tolerance"] and report["slowest"] == "fake"

@@ -94,6 +94,12 @@ class Args:
     """Arguments of the PPO recipe (each is a ``--flag``; ``python -m train.ppo --help``)."""
 
     scenario: str = option("paper2006", "training scenario (a registered name, e.g. paper2006 or a procedural one)")
+    curriculum: tuple[str, ...] = option(
+        (),
+        "train through these stages in order, each SCENARIO:AGENT_STEPS (the steps of that stage) and the last one "
+        "SCENARIO alone (the rest of --total-timesteps), e.g. open_water:3000000 transit; one model and one "
+        "normalisation carried across the stages; --scenario becomes the last stage's",
+    )
     action_mode: str = option("residual", "velocity (from scratch) or residual (over NSB)")
     total_timesteps: int = option(2_000_000, "training budget in agent-steps (vessel-steps), as SB3 counts them")
     num_envs: int = option(64, "parallel episodes; the VecEnv has num_envs * n_vessels slots")
@@ -169,9 +175,9 @@ class Args:
     verbose: int = option(0)
 
 
-TUPLE_ARGS = ("net_arch", "eval_scenarios", "policy_fields", "set")
+TUPLE_ARGS = ("net_arch", "eval_scenarios", "policy_fields", "set", "curriculum")
 """The arguments that take several values."""
-TUPLE_DEFAULTS = {"set": ()}
+TUPLE_DEFAULTS = {"set": (), "curriculum": ()}
 """Values of :data:`TUPLE_ARGS` for an ``args.json`` of an earlier version that lacks them (else ``("all",)``)."""
 
 
@@ -222,6 +228,11 @@ def parse_args(
         args.log_std_init = -1.5 if args.action_mode == "residual" else -0.5
     if args.policy_fields == ("auto",):
         args.policy_fields = ("fleet",) if args.action_mode == "residual" else ("all",)
+    if args.curriculum:
+        try:
+            args.scenario = curriculum_stages(args)[-1][0]
+        except ValueError as error:
+            parser.error(str(error))
     if args.run_dir is None:
         args.run_dir = f"runs/{args.scenario}__{args.action_mode}__seed{args.seed}"
     return args
@@ -240,6 +251,38 @@ def parse_seeds(text: str) -> list[int]:
     if not seeds or min(seeds) < 0:
         raise ValueError(f"--eval-seeds={text!r} must list non-negative seeds, e.g. 100000-100049")
     return seeds
+
+
+def curriculum_stages(args: Args) -> list[tuple[str, int]]:
+    """The training stages as (scenario, agent-step count at which the stage ends), in order.
+
+    Without ``--curriculum``: one stage, ``--scenario`` up to ``--total-timesteps``. A stage
+    ``SCENARIO:STEPS`` lasts STEPS agent-steps; the last stage is ``SCENARIO`` alone and lasts
+    up to ``--total-timesteps``. ValueError says what is wrong with a bad stage list.
+    """
+    from usv_formation_env.scenarios import SCENARIOS
+
+    if not args.curriculum:
+        return [(args.scenario, args.total_timesteps)]
+    stages, end = [], 0
+    for position, text in enumerate(args.curriculum):
+        name, _, count = text.partition(":")
+        last = position == len(args.curriculum) - 1
+        if name not in SCENARIOS:
+            raise ValueError(f"--curriculum stage {text!r}: unknown scenario {name!r}; registered: {', '.join(SCENARIOS)}")
+        if last and count:
+            raise ValueError(f"--curriculum: the last stage {text!r} takes the rest of --total-timesteps; give it no count")
+        if not last and (not count.isdigit() or int(count) <= 0):
+            raise ValueError(f"--curriculum stage {text!r} must be SCENARIO:AGENT_STEPS with a positive count")
+        end = args.total_timesteps if last else end + int(count)
+        stages.append((name, end))
+    before_last = stages[-2][1] if len(stages) > 1 else 0
+    if stages[-1][1] <= before_last:
+        raise ValueError(
+            f"--curriculum: the earlier stages take {before_last} agent-steps, which leaves none of"
+            f" --total-timesteps={args.total_timesteps} to the last stage"
+        )
+    return stages
 
 
 # --------------------------------------------------------------------------- environments
@@ -275,6 +318,43 @@ def make_training_env(args: Args, heldout: set[int], seed_offset: int = 0):
         seed=args.seed * 1_000_003 + seed_offset,
         exclude_seeds=heldout,
     )
+
+
+def wrap_training_env(args: Args, scenario: str, heldout: set[int], seed_offset: int, normalization: Any):
+    """(the wrapped training VecEnv of ``scenario``, the raw one below the wrappers).
+
+    The wrappers, innermost first: VecMonitor (the logged returns are the team reward's), the
+    training-only shaping and per-vessel distance term, the action repeat, VecNormalize.
+    ``normalization``: None (new statistics, if ``--norm-obs``/``--norm-reward``), the path
+    of saved statistics (a resumed run), or the VecNormalize of the previous curriculum
+    stage, whose statistics carry over.
+    """
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    raw = make_training_env(dataclasses.replace(args, scenario=scenario), heldout, seed_offset)
+    venv = VecMonitor(raw)
+    if args.shaping > 0 or args.vessel_distance > 0:
+        from train.shaping import SlotProgressShaping
+
+        layout = raw.batch.observation_layout
+        step_gamma = args.gamma ** (1.0 / args.action_repeat)  # the discount of one guidance step
+        venv = SlotProgressShaping(venv, layout, args.shaping, step_gamma, distance_weight=args.vessel_distance)
+    if args.action_repeat > 1:
+        from train.shaping import ActionRepeat
+
+        venv = ActionRepeat(venv, args.action_repeat)
+    if isinstance(normalization, str):
+        venv = VecNormalize.load(normalization, venv)
+        venv.training = True
+    elif isinstance(normalization, VecNormalize):
+        statistics = normalization
+        venv = VecNormalize(
+            venv, norm_obs=statistics.norm_obs, norm_reward=statistics.norm_reward, gamma=args.gamma, clip_obs=10.0
+        )
+        venv.obs_rms, venv.ret_rms = statistics.obs_rms.copy(), statistics.ret_rms.copy()
+    elif args.norm_obs or args.norm_reward:
+        venv = VecNormalize(venv, norm_obs=args.norm_obs, norm_reward=args.norm_reward, gamma=args.gamma, clip_obs=10.0)
+    return venv, raw
 
 
 def measure_env_throughput(venv, seconds: float = 3.0) -> dict[str, float]:
@@ -499,7 +579,7 @@ def main(argv: Sequence[str] | None = None, defaults: Mapping[str, Any] | None =
     args = parse_args(argv, defaults, prog)
     import torch
     from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+    from stable_baselines3.common.vec_env import VecNormalize
 
     torch.set_num_threads(args.torch_threads)
     run_dir = Path(args.run_dir)
@@ -518,44 +598,38 @@ def main(argv: Sequence[str] | None = None, defaults: Mapping[str, Any] | None =
     state_path = run_dir / "throughput.json"
     write_run_files(args, run_dir)
 
-    # A resumed run draws new training episodes (its seed stream is offset by the step count).
-    raw = make_training_env(args, set(seeds), seed_offset=0 if resume is None else resume[2])
+    stages = curriculum_stages(args)
+    start_steps = 0 if resume is None else resume[2]
+    todo = [(name, end) for name, end in stages if end > start_steps] or stages[-1:]
+    venv, raw = wrap_training_env(
+        args, todo[0][0], set(seeds), start_steps, None if resume is None or resume[1] is None else str(resume[1])
+    )
     env_throughput = measure_env_throughput(raw, args.throughput_seconds)
-    venv = VecMonitor(raw)  # below the shaping: the logged episode returns are the team reward's
-    if args.shaping > 0 or args.vessel_distance > 0:
-        from train.shaping import SlotProgressShaping
-
-        layout = raw.batch.observation_layout
-        step_gamma = args.gamma ** (1.0 / args.action_repeat)  # the discount of one guidance step
-        venv = SlotProgressShaping(venv, layout, args.shaping, step_gamma, distance_weight=args.vessel_distance)
-    if args.action_repeat > 1:
-        from train.shaping import ActionRepeat
-
-        venv = ActionRepeat(venv, args.action_repeat)
-    if resume is not None and resume[1] is not None:
-        venv = VecNormalize.load(str(resume[1]), venv)
-        venv.training = True
-    elif args.norm_obs or args.norm_reward:
-        venv = VecNormalize(venv, norm_obs=args.norm_obs, norm_reward=args.norm_reward, gamma=args.gamma, clip_obs=10.0)
-
     if resume is not None:
         model = PPO.load(str(resume[0]), env=venv, device="cpu", tensorboard_log=str(run_dir / "tb"))
         print(f"resuming {run_dir} from {resume[0].name} ({model.num_timesteps} agent-steps)", file=sys.stderr)
     else:
         model = build_model(args, venv)
 
-    remaining = args.total_timesteps - model.num_timesteps
     callbacks, _ = make_callbacks(args, run_dir, eval_seeds, time.perf_counter(), wall_offset)
     start = time.perf_counter()
-    start_steps = model.num_timesteps
-    if remaining > 0:
-        model.learn(
-            total_timesteps=remaining,
-            callback=callbacks,
-            progress_bar=args.progress_bar,
-            reset_num_timesteps=resume is None,
-            tb_log_name="PPO",
-        )
+    for position, (scenario, stage_end) in enumerate(todo):
+        if position > 0:  # the next stage: its episodes, the normalisation statistics carried over
+            previous = venv
+            venv, _ = wrap_training_env(args, scenario, set(seeds), model.num_timesteps, previous)
+            previous.close()
+            model.set_env(venv)
+        if len(stages) > 1:
+            print(f"[curriculum] {scenario} up to {stage_end} agent-steps (from {model.num_timesteps})", file=sys.stderr)
+        remaining = stage_end - model.num_timesteps
+        if remaining > 0:
+            model.learn(
+                total_timesteps=remaining,
+                callback=callbacks,
+                progress_bar=args.progress_bar,
+                reset_num_timesteps=resume is None and position == 0,
+                tb_log_name="PPO",
+            )
     elapsed = time.perf_counter() - start
     model.save(str(run_dir / "final_model.zip"))
     if isinstance(venv, VecNormalize):

@@ -33,8 +33,9 @@ With :attr:`BenchmarkPlan.baseline_tree` (``usv-formation benchmark --baseline-t
 PATH``), each measurement of this project is also sampled with ``usv_formation_env``
 imported from another checkout (its worker process starts with ``PYTHONPATH=PATH``, and
 runs this file's harness), interleaved with this tree's samples (the tree that goes
-first alternates between repeats), and the report gives per measurement the ratio
-this tree / baseline tree of the median rates. The workers of this project use only the
+first alternates between repeats), and the report gives per measurement the ratios
+this tree / baseline tree of the fastest chunks and of the median rates (the verdict
+takes the fastest chunks: :func:`_baseline_report` says why). The workers of this project use only the
 public API (``parallel_env``, ``batched_env``, ``make_config``, ``nsb_action``,
 :class:`baselines.NSBPolicy`), so any checkout that has it can be the baseline; they
 import the package by absolute name inside their bodies, never at the top of this file.
@@ -71,7 +72,9 @@ SCENARIO = "paper2006"
 VMAS_MAX_REPEATS = 3
 """VMAS at B = 4096 takes long per step; its measurements take at most this many samples."""
 BASELINE_TOLERANCE = 0.05
-"""A measurement is flagged when this tree's median rate is below (1 - this) times the baseline's."""
+"""A measurement is flagged when this tree's fastest-chunk rate is below (1 - this) times the baseline's."""
+SAMPLE_CHUNKS = 5
+"""A sample's timed calls run in this many chunks, each timed (see :func:`take_sample`)."""
 WORKER_TIMEOUT_S = 1800.0
 """Longest a worker process may take (import, first compilation of the kernels, warm-up, one sample)."""
 
@@ -293,13 +296,14 @@ WORKLOADS: dict[str, Callable[..., Workload]] = {
 """The measurement kinds a worker process can run, by name (their keyword arguments travel as JSON)."""
 
 
-def take_sample(workload: Workload, plan: BenchmarkPlan, steps: int | None = None) -> tuple[int, float]:
-    """(steps, seconds) of one timed repeat of ``workload``.
+def take_sample(workload: Workload, plan: BenchmarkPlan, steps: int | None = None) -> tuple[int, float, list[float]]:
+    """(steps, seconds, seconds of each chunk) of one timed repeat of ``workload``.
 
     The warm-up calls, then untimed calls for half the plan's seconds per repeat (at least
     3: they count the calls a repeat takes, and warm the caches the same way for every
     sample), then ``steps`` timed calls, or twice the count of that half repeat when
-    ``steps`` is None.
+    ``steps`` is None. The timed calls run in :data:`SAMPLE_CHUNKS` chunks of near-equal
+    counts, each timed too: the fastest chunk is the sample's least disturbed estimate.
     """
     for _ in range(workload.warmup):
         workload.step()
@@ -308,10 +312,19 @@ def take_sample(workload: Workload, plan: BenchmarkPlan, steps: int | None = Non
         workload.step()
         count += 1
     steps = max(3, 2 * count) if steps is None else steps
-    start = time.perf_counter()
-    for _ in range(steps):
-        workload.step()
-    return steps, time.perf_counter() - start
+    chunks = []
+    for size in chunk_sizes(steps):
+        chunk_start = time.perf_counter()
+        for _ in range(size):
+            workload.step()
+        chunks.append(time.perf_counter() - chunk_start)
+    return steps, sum(chunks), chunks
+
+
+def chunk_sizes(steps: int) -> list[int]:
+    """How the ``steps`` timed calls of a sample split into (at most) :data:`SAMPLE_CHUNKS` chunks."""
+    chunks = min(SAMPLE_CHUNKS, steps)
+    return [steps // chunks + (1 if k < steps % chunks else 0) for k in range(chunks)]
 
 
 def plan_to_json(plan: BenchmarkPlan) -> dict[str, Any]:
@@ -332,7 +345,7 @@ def _worker_main(argv: Sequence[str]) -> int:
     if request["kind"] in OUR_KINDS and plan.overrides:
         args["overrides"] = plan.overrides
     workload = WORKLOADS[request["kind"]](**args)
-    steps, seconds = take_sample(workload, plan, request["steps"])
+    steps, seconds, chunks = take_sample(workload, plan, request["steps"])
     package = sys.modules.get("usv_formation_env")
     reply = {
         "pid": os.getpid(),
@@ -343,6 +356,7 @@ def _worker_main(argv: Sequence[str]) -> int:
         "agents": workload.agents,
         "steps": steps,
         "seconds": seconds,
+        "chunk_seconds": chunks,
         "extra": workload.extra,
     }
     print(json.dumps(reply), flush=True)
@@ -517,6 +531,7 @@ def _result(m: Measurement, replies: list[dict[str, Any]]) -> dict[str, Any]:
     first = replies[0]
     rates = [r["steps"] * r["batch"] / r["seconds"] for r in replies]
     median = statistics.median(rates)
+    best = max(size * r["batch"] / sec for r in replies for size, sec in zip(chunk_sizes(r["steps"]), r["chunk_seconds"]))
     return {
         "name": first["name"],
         "batch": first["batch"],
@@ -526,6 +541,7 @@ def _result(m: Measurement, replies: list[dict[str, Any]]) -> dict[str, Any]:
         "env_steps_per_s": median,
         "env_steps_per_s_min": min(rates),
         "env_steps_per_s_max": max(rates),
+        "env_steps_per_s_best_chunk": best,
         "vessel_steps_per_s": median * first["agents"],
         "us_per_vessel_step": 1e6 / (median * first["agents"]),
         **first["extra"],
@@ -641,10 +657,21 @@ def _baseline_report(
     tree: Path,
     log: Callable[[str], None],
 ) -> dict[str, Any]:
-    """This tree's median rate over the baseline tree's, per measurement of this project (1 = as fast)."""
+    """This tree's rate over the baseline tree's, per measurement of this project (1 = as fast).
+
+    Two estimates are given: the ratio of the median rates of the samples, and the ratio of the
+    fastest chunks (each sample times :data:`SAMPLE_CHUNKS` chunks; the fastest of a tree's
+    repeats x chunks). The verdict uses the second: another process on the machine only ever
+    lengthens a chunk, so the fastest one is the closest to the cost of the code itself, while a
+    median of one-second samples on a shared host moves by 10-20 % between two runs of the same
+    tree. The medians stay in the report for a reader who wants the typical rate.
+    """
     results, comparison = [], {}
-    log(f"this tree / baseline tree {tree} (env-steps/s, medians; flagged when slower by more than {BASELINE_TOLERANCE:.0%}):")
-    log(f"  {'':<34} {'this tree':>12} {'baseline':>12} {'ratio':>7}  paired by repeat (min .. max)")
+    log(
+        f"this tree / baseline tree {tree} (env-steps/s; flagged when the fastest-chunk ratio is below"
+        f" {1.0 - BASELINE_TOLERANCE:.2f}):"
+    )
+    log(f"  {'':<34} {'this tree':>12} {'baseline':>12} {'fastest':>8} {'median':>7}  paired by repeat (min .. max)")
     for m, samples in zip(plan_measurements, replies):
         if not m.ours:
             continue
@@ -652,30 +679,36 @@ def _baseline_report(
         results.append(base)
         paired = [c / b for c, b in zip(current["env_steps_per_s_samples"], base["env_steps_per_s_samples"])]
         ratio = current["env_steps_per_s"] / base["env_steps_per_s"]
-        within = ratio >= 1.0 - BASELINE_TOLERANCE
+        fastest = current["env_steps_per_s_best_chunk"] / base["env_steps_per_s_best_chunk"]
+        within = fastest >= 1.0 - BASELINE_TOLERANCE
         comparison[m.label] = {
             "this_tree_env_steps_per_s": current["env_steps_per_s"],
             "baseline_env_steps_per_s": base["env_steps_per_s"],
+            "this_tree_best_chunk_env_steps_per_s": current["env_steps_per_s_best_chunk"],
+            "baseline_best_chunk_env_steps_per_s": base["env_steps_per_s_best_chunk"],
             "ratio": ratio,
+            "best_chunk_ratio": fastest,
             "paired_ratio_median": statistics.median(paired),
             "paired_ratio_min": min(paired),
             "paired_ratio_max": max(paired),
             "within_tolerance": within,
         }
         log(
-            f"  {m.label:<34} {current['env_steps_per_s']:>12,.0f} {base['env_steps_per_s']:>12,.0f} {ratio:>7.3f}"
-            f"  {statistics.median(paired):.3f} ({min(paired):.3f} .. {max(paired):.3f}){'' if within else '  SLOWER'}"
+            f"  {m.label:<34} {current['env_steps_per_s_best_chunk']:>12,.0f} {base['env_steps_per_s_best_chunk']:>12,.0f}"
+            f" {fastest:>8.3f} {ratio:>7.3f}  {statistics.median(paired):.3f} ({min(paired):.3f} .. {max(paired):.3f})"
+            f"{'' if within else '  SLOWER'}"
         )
-    slowest = min(comparison, key=lambda label: comparison[label]["ratio"], default=None)
+    slowest = min(comparison, key=lambda label: comparison[label]["best_chunk_ratio"], default=None)
     verdict = all(c["within_tolerance"] for c in comparison.values())
     if slowest is not None:
         log(
-            f"  slowest: {slowest} at {comparison[slowest]['ratio']:.3f}; no measurement slower by more than"
-            f" {BASELINE_TOLERANCE:.0%}: {'met' if verdict else 'NOT met'}"
+            f"  slowest: {slowest} at {comparison[slowest]['best_chunk_ratio']:.3f} (fastest chunks); no measurement"
+            f" slower by more than {BASELINE_TOLERANCE:.0%}: {'met' if verdict else 'NOT met'}"
         )
     return {
         "tree": str(tree),
         "tolerance": BASELINE_TOLERANCE,
+        "estimator": "best_chunk_ratio",
         "results": results,
         "comparison": comparison,
         "slowest": slowest,
