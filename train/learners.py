@@ -1,0 +1,68 @@
+"""The learners a comparison can train, each a recipe module of ``train/`` with the conventions of :mod:`train.ppo`.
+
+A recipe is run as ``python -m MODULE *flags --scenario S --seed K --total-timesteps N
+--run-dir DIR --eval-scenarios S --eval-seeds SEEDS --eval-episodes E --no-progress-bar``
+and leaves in ``DIR`` what :mod:`train.ppo` leaves: ``final_model.zip``, ``evaluations.csv``
+(columns :data:`train.ppo.EVAL_COLUMNS`), ``throughput.json``, ``args.json`` and
+``env_config.json``; ``usv-formation evaluate --policy POLICY:DIR`` scores the model. The
+scripted references (:data:`SCRIPTED`) are the policies of ``usv-formation evaluate`` by
+those names, scored beside the learners.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["LEARNERS", "SCRIPTED", "Learner", "get_learner"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Learner:
+    """How to train one learner and how to load what it trained."""
+
+    name: str  # its name in tables and in leaderboard.json
+    module: str  # the recipe, run as ``python -m MODULE``
+    flags: tuple[str, ...] = ()  # recipe flags that make this learner (before the cell's own)
+    policy: str  # the ``usv-formation evaluate`` policy kind that loads a run directory: ``POLICY:DIR``
+    description: str
+
+
+_RESIDUAL_LADDER = (
+    "--action-mode", "residual", "--set", "env.action_frame=heading", "--policy-fields", "all",
+    "--gamma", "0.97", "--gae-lambda", "0.95", "--action-repeat", "5", "--vessel-distance", "0.1",
+    "--net-arch", "128", "128", "--num-envs", "32", "--n-steps", "32", "--batch-size", "2048",
+    "--n-epochs", "10", "--learning-rate", "3e-4", "--clip-range", "0.2", "--log-std-init", "-1.0",
+)  # fmt: skip
+"""Residual PPO over the speed-limited NSB of the ladder: the from-scratch recipe's horizon, frame and
+observation fields, with the residual's zero-initialised output and a smaller step size."""
+
+LEARNERS: dict[str, Learner] = {
+    learner.name: learner
+    for learner in (
+        Learner(
+            name="ppo",
+            module="train.ppo_scratch",
+            policy="ppo",
+            description="PPO from scratch, velocity actions, one network shared by every vessel",
+        ),
+        Learner(
+            name="residual_ppo",
+            module="train.ppo",
+            flags=_RESIDUAL_LADDER,
+            policy="ppo",
+            description="PPO over NSB: a bounded correction added to NSB's command, one shared network",
+        ),
+    )
+}
+"""Every learner by name."""
+
+SCRIPTED = ("nsb", "motor_schema", "random")
+"""The scripted references scored beside the learners (``usv-formation evaluate`` policy names)."""
+
+
+def get_learner(name: str) -> Learner:
+    """The learner ``name``; ValueError listing the known ones otherwise."""
+    try:
+        return LEARNERS[name]
+    except KeyError:
+        raise ValueError(f"unknown learner {name!r}; known: {', '.join(LEARNERS)}") from None
