@@ -10,6 +10,7 @@ the fastest chunk of each and their ratios (> 1: this tree is faster).
     git worktree add /tmp/base 8170426
     python scripts/paired_step_timing.py /tmp/base --batch 1 --policy random
     python scripts/paired_step_timing.py /tmp/base --batch 1 --policy nsb
+    python scripts/paired_step_timing.py /tmp/base --env pettingzoo --policy random
 
 Chunks are timed in CPU time of the calling thread for batches below the compiled backend's
 parallel threshold (16 episodes, serial loops), in wall time from there on (the loops run on every
@@ -42,19 +43,44 @@ def load_package(name: str, tree: Path):
     return module
 
 
-def chunk_timer(package, batch: int, policy: str, steps: int, clock):
-    """A function that steps a fresh batched env ``steps`` times and returns the cost per step, us."""
+def chunk_timer(package, env_kind: str, batch: int, policy: str, steps: int, clock):
+    """A function that steps a fresh env ``steps`` times and returns the cost per step, us.
+
+    ``env_kind``: ``batched`` (``batch`` episodes, ``paper2006``) or ``pettingzoo`` (one
+    ``paper2006`` episode, reset when over; ``nsb`` acts through the env's batch core's
+    ``nsb_action``, since the ``baselines`` package cannot be loaded twice).
+    """
     import numpy as np
 
-    env = package.batched_env(num_envs=batch, scenario="paper2006")
-    env.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(-1.0, 1.0, size=(64, batch, env.n_vessels, 2)).astype(np.float32)
+    rng = np.random.default_rng(0)
     count = [0]
+    if env_kind == "batched":
+        env = package.batched_env(num_envs=batch, scenario="paper2006")
+        env.reset(seed=0)
+        actions = rng.uniform(-1.0, 1.0, size=(64, batch, env.n_vessels, 2)).astype(np.float32)
+
+        def one_step() -> None:
+            env.step(env.nsb_action() if policy == "nsb" else actions[count[0] % 64])
+
+    else:
+        env = package.parallel_env(scenario="paper2006", action_mode="velocity")
+        env.reset(seed=0)
+        agents = env.possible_agents
+        draws = rng.uniform(-1.0, 1.0, size=(64, len(agents), 2)).astype(np.float32)
+
+        def one_step() -> None:
+            if not env.agents:
+                env.reset()
+            if policy == "nsb":
+                command = env.batch.nsb_action()[0]
+                env.step({a: command[i] for i, a in enumerate(agents)})
+            else:
+                env.step({a: draws[count[0] % 64, i] for i, a in enumerate(agents)})
 
     def chunk() -> float:
         start = clock()
         for _ in range(steps):
-            env.step(env.nsb_action() if policy == "nsb" else actions[count[0] % 64])
+            one_step()
             count[0] += 1
         return (clock() - start) / steps / 1e3
 
@@ -65,7 +91,8 @@ def chunk_timer(package, batch: int, policy: str, steps: int, clock):
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("baseline", type=Path, help="the other checkout (a tree with usv_formation_env/)")
-    parser.add_argument("--batch", type=int, default=1, help="episodes per batch (default: %(default)s)")
+    parser.add_argument("--env", choices=("batched", "pettingzoo"), default="batched", help="the env stepped")
+    parser.add_argument("--batch", type=int, default=1, help="episodes per batch of the batched env (default: %(default)s)")
     parser.add_argument("--policy", choices=("random", "nsb"), default="random")
     parser.add_argument("--chunks", type=int, default=80, help="chunks timed per tree (default: %(default)s)")
     parser.add_argument("--steps", type=int, default=50, help="steps per chunk (default: %(default)s)")
@@ -73,11 +100,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     os.environ["NUMBA_CACHE_DIR"] = args.cache_dir  # before numba is imported by either package
     this, base = load_package("usv_this", THIS_TREE), load_package("usv_base", args.baseline.resolve())
-    serial = args.batch < 16
+    serial = args.env == "pettingzoo" or args.batch < 16
     clock = time.thread_time_ns if serial else time.perf_counter_ns
     timers = {
-        "this": chunk_timer(this, args.batch, args.policy, args.steps, clock),
-        "base": chunk_timer(base, args.batch, args.policy, args.steps, clock),
+        "this": chunk_timer(this, args.env, args.batch, args.policy, args.steps, clock),
+        "base": chunk_timer(base, args.env, args.batch, args.policy, args.steps, clock),
     }
     costs: dict[str, list[float]] = {"this": [], "base": []}
     for k in range(args.chunks):
@@ -86,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     med = {name: statistics.median(c) for name, c in costs.items()}
     best = {name: min(c) for name, c in costs.items()}
     print(
-        f"B={args.batch} {args.policy}, {args.chunks} chunks of {args.steps} steps per tree, "
+        f"{args.env} B={1 if args.env == 'pettingzoo' else args.batch} {args.policy}, {args.chunks} chunks of {args.steps} steps per tree, "
         f"{'thread CPU' if serial else 'wall'} time per step: this tree median {med['this']:.1f} us "
         f"(fastest {best['this']:.1f}), {args.baseline} median {med['base']:.1f} us (fastest {best['base']:.1f}); "
         f"speed this / baseline: {med['base'] / med['this']:.3f} by median, {best['base'] / best['this']:.3f} by fastest"

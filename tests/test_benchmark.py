@@ -22,11 +22,13 @@ TINY = BenchmarkPlan(batch_sizes=(3,), vessel_counts=(), repeats=3, seconds_per_
 
 FAKE_PACKAGE = """
 import os
+import time
 from pathlib import Path
 
 import numpy as np
 
 TREE = Path(__file__).resolve().parents[1].name
+DELAY = DELAY_S
 
 
 def _log(text):
@@ -49,6 +51,7 @@ class _Parallel:
 
     def step(self, actions):
         assert set(actions) == set(self.agents)
+        time.sleep(DELAY)
         self.t += 1
         if self.t == 5:
             self.agents = []
@@ -98,10 +101,13 @@ class NSBPolicy:
 """
 
 
-def fake_tree(root: Path, name: str, crash: str = "") -> Path:
-    """A checkout whose ``usv_formation_env`` logs every env it builds; ``crash``: the env that raises ("batched", "parallel")."""
+def fake_tree(root: Path, name: str, crash: str = "", delay: float = 0.0) -> Path:
+    """A checkout whose ``usv_formation_env`` logs every env it builds; ``crash``: the env that raises ("batched", "parallel").
+
+    ``delay``: seconds a step of its PettingZoo env takes.
+    """
     tree = root / name
-    source = FAKE_PACKAGE
+    source = FAKE_PACKAGE.replace("DELAY_S", repr(delay))
     for env in ("batched", "parallel"):
         line = f'raise RuntimeError("the fake {env} env is broken")' if crash == env else "pass"
         source = source.replace(f"CRASH_{env.upper()}", line)
@@ -138,55 +144,44 @@ def test_every_field_of_the_plan_travels_to_the_worker():
     assert benchmark.plan_from_json(sent) == plan
 
 
-def test_schedule_interleaves_measurements_and_alternates_the_tree_that_goes_first():
+def test_schedule_runs_every_measurement_once_per_repeat_and_competitors_fewer_times():
     plan = dataclasses.replace(TINY, competitors=True)
     ms = measurements(plan)
-    ours = [i for i, m in enumerate(ms) if m.ours]
-    order = schedule(ms, trees=2)
+    order = schedule(ms)
     for repeat in range(plan.repeats):
-        trees = (0, 1) if repeat % 2 == 0 else (1, 0)
-        this_repeat = [(i, t) for r, i, t in order if r == repeat]
-        expected = []
-        for i, m in enumerate(ms):
-            if m.unavailable is None and repeat < m.repeats:
-                expected += [(i, t) for t in (trees if i in ours else (0,))]
-        assert this_repeat == expected, f"repeat {repeat}"
-    assert [r for r, _, _ in order] == sorted(r for r, _, _ in order), "one repeat of every measurement after another"
-    assert all(t == 0 for _, i, t in order if not ms[i].ours), "competitors run against this tree only"
+        expected = [i for i, m in enumerate(ms) if m.unavailable is None and repeat < m.repeats]
+        assert [i for r, i in order if r == repeat] == expected, f"repeat {repeat}"
+    assert [r for r, _ in order] == sorted(r for r, _ in order), "one repeat of every measurement after another"
     vmas = [m for m in ms if m.kind == "vmas"]
     assert vmas and all(m.repeats == min(plan.repeats, benchmark.VMAS_MAX_REPEATS) for m in vmas)
-    assert schedule(ms) == [(r, i, 0) for r, i, t in order if t == 0], "one tree: the same order without the baseline"
 
 
-def test_each_sample_is_a_fresh_process_of_its_tree_in_schedule_order(tmp_path, env_log):
+def test_each_sample_is_a_fresh_process_in_schedule_order(tmp_path, env_log):
     plan = dataclasses.replace(TINY, repeats=2)
-    trees = [fake_tree(tmp_path, "tree_a"), fake_tree(tmp_path, "tree_b")]
+    tree = fake_tree(tmp_path, "tree_a")
     ms = [m for m in measurements(plan) if m.key in {("pettingzoo", "random"), ("batched", 3, "nsb")}]
-    replies, failed = collect(plan, ms, trees, log=lambda line: None)
+    replies, failed = collect(plan, ms, tree, log=lambda line: None)
     assert not failed
-    samples = [reply for per_tree in replies for per_repeat in per_tree for reply in per_repeat]
-    assert len(samples) == len(ms) * len(trees) * plan.repeats
+    samples = [reply for per_repeat in replies for reply in per_repeat]
+    assert len(samples) == len(ms) * plan.repeats
     assert len({r["pid"] for r in samples}) == len(samples), "every sample in a process of its own"
     assert all(r["plan"] == benchmark.plan_to_json(plan) for r in samples)
-    for per_tree in replies:
-        for tree, per_repeat in zip(trees, per_tree):
-            assert all(Path(r["package"]).parent.parent == tree for r in per_repeat)
-        steps = {r["steps"] for per_repeat in per_tree for r in per_repeat}
-        assert len(steps) == 1, "the first sample's step count is every later sample's, on both trees"
+    assert all(Path(r["package"]).parent.parent == tree for r in samples)
+    for per_repeat in replies:
+        assert len({r["steps"] for r in per_repeat}) == 1, "the first sample's step count is every later sample's"
     what = {("pettingzoo", "random"): "pettingzoo 8", ("batched", 3, "nsb"): "batched 3"}
-    expected = [f"{trees[t].name} {what[ms[i].key]}" for _, i, t in schedule(ms, trees=2)]
-    assert env_log.read_text().splitlines() == expected
+    assert env_log.read_text().splitlines() == [f"tree_a {what[ms[i].key]}" for _, i in schedule(ms)]
 
 
 def test_a_crash_of_our_worker_names_the_measurement_and_a_competitors_is_reported(tmp_path, env_log):
     broken = fake_tree(tmp_path, "broken", crash="batched")
     ms = [m for m in measurements(TINY) if m.key == ("batched", 3, "random")]
     with pytest.raises(BenchmarkError, match=r"'batched env B=3, random'.*status 1.*the fake batched env is broken"):
-        collect(TINY, ms, [broken], log=lambda line: None)
+        collect(TINY, ms, broken, log=lambda line: None)
     mpe = [m for m in measurements(dataclasses.replace(TINY, competitors=True)) if m.kind == "mpe"]
     mpe = [dataclasses.replace(m, unavailable=None) for m in mpe]
-    replies, failed = collect(TINY, mpe, [broken], log=lambda line: None)
-    assert replies == [[[]]] and "the fake mpe2 cannot load" in failed["MPE simple_spread N=8"]
+    replies, failed = collect(TINY, mpe, broken, log=lambda line: None)
+    assert replies == [[]] and "the fake mpe2 cannot load" in failed["MPE simple_spread N=8"]
 
 
 def test_a_baseline_tree_without_the_package_is_refused_before_any_run(tmp_path, capsys):
@@ -223,10 +218,12 @@ def test_quick_run_against_a_baseline_end_to_end(tmp_path):
     baseline = report["baseline"]
     assert set(baseline["comparison"]) == {"PettingZoo env, random", "PettingZoo env, NSB policy"}
     assert all(c["ratio"] > 0 and isinstance(c["within_tolerance"], bool) for c in baseline["comparison"].values())
-    for r in (*report["results"], *baseline["results"]):  # no chunk is slower than the sample it is part of
+    for r in report["results"]:  # no chunk is slower than the sample it is part of
         assert r["env_steps_per_s_best_chunk"] >= r["env_steps_per_s_max"] * (1 - 1e-9)
-    pids = [pid for r in (*report["results"], *baseline["results"]) for pid in r["worker_pids"]]
-    assert len(set(pids)) == 4
+    assert all(c["pairs"] == benchmark.PAIRED_ROUNDS_PER_REPEAT for c in baseline["comparison"].values())
+    pids = [pid for r in report["results"] for pid in r["worker_pids"]]
+    pids += [pid for c in baseline["comparison"].values() for pid in c["worker_pids"]]
+    assert len(set(pids)) == 6, "a fresh process per sample, and one per tree and measurement for the pairs"
     text = "\n".join(lines)
     assert "PettingZoo env, random" in text and "targets:" in text and "issue" not in text
     assert "this tree / baseline tree" in text
@@ -240,26 +237,16 @@ def test_a_sample_splits_into_chunks_that_add_up_to_its_steps(steps):
     assert max(sizes) - min(sizes) <= 1
 
 
-def _reply(rate: float, chunk_rates: list[float], steps: int = 10) -> dict:
-    sizes = benchmark.chunk_sizes(steps)
-    return {
-        "name": "fake", "batch": 1, "agents": 8, "steps": steps, "seconds": steps / rate, "pid": 1, "extra": {},
-        "chunk_seconds": [size / r for size, r in zip(sizes, chunk_rates)],
-    }  # fmt: skip
-
-
-def test_the_verdict_against_the_baseline_takes_the_fastest_chunks_not_the_medians():
-    m = benchmark.Measurement(label="fake", section="ours", kind="pettingzoo", key=("fake",), repeats=2)
-    quiet = [100.0, 100.0, 100.0, 100.0, 100.0]
-    disturbed = [60.0, 100.0, 70.0, 80.0, 90.0]  # a neighbour took part of the chunks
-    # This tree's samples met a loaded machine (medians 30 % down), its fastest chunks match the baseline's.
-    replies = [[[_reply(70.0, disturbed), _reply(70.0, disturbed)], [_reply(100.0, quiet), _reply(100.0, quiet)]]]
-    report = benchmark._baseline_report([m], replies, Path("/base"), log=lambda line: None)
-    fake = report["comparison"]["fake"]
-    assert fake["ratio"] == pytest.approx(0.7) and fake["best_chunk_ratio"] == pytest.approx(1.0)
-    assert fake["within_tolerance"] and report["within_tolerance"]
-    # Slower code: every chunk 10 % down, the verdict says so.
-    slow = [[[_reply(90.0, [90.0] * 5)] * 2, [_reply(100.0, quiet)] * 2]]
-    report = benchmark._baseline_report([m], slow, Path("/base"), log=lambda line: None)
-    assert report["comparison"]["fake"]["best_chunk_ratio"] == pytest.approx(0.9)
-    assert not report["within_tolerance"] and report["slowest"] == "fake"
+def test_the_paired_comparison_times_both_trees_in_turn_and_flags_the_slower_code(tmp_path, env_log):
+    plan = dataclasses.replace(TINY, repeats=2, seconds_per_repeat=0.05)
+    ms = [m for m in measurements(plan) if m.key == ("pettingzoo", "random")]
+    fast, slow = fake_tree(tmp_path, "fast", delay=0.001), fake_tree(tmp_path, "slow", delay=0.002)
+    report = benchmark.paired_comparison(plan, ms, [slow, fast], log=lambda line: None)
+    row = report["comparison"]["PettingZoo env, random"]
+    assert row["pairs"] == 2 * benchmark.PAIRED_ROUNDS_PER_REPEAT == len(row["ratios"])
+    assert 0.3 < row["ratio"] < 0.8 and not row["within_tolerance"] and not report["within_tolerance"]
+    assert row["this_tree_env_steps_per_s"] < row["baseline_env_steps_per_s"]
+    same = benchmark.paired_comparison(plan, ms, [fast, fast], log=lambda line: None)["comparison"]["PettingZoo env, random"]
+    assert 0.8 < same["ratio"] < 1.25
+    started = sorted(env_log.read_text().splitlines())  # the two workers of a pair start together
+    assert started == ["fast pettingzoo 8"] * 3 + ["slow pettingzoo 8"], "one process per tree and measurement, for all the pairs"

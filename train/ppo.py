@@ -320,6 +320,18 @@ def make_training_env(args: Args, heldout: set[int], seed_offset: int = 0):
     )
 
 
+CURRICULUM_STATISTICS_COUNT = 10_000.0
+"""Weight, in observations, that the normalisation statistics of a finished curriculum stage keep in the next.
+
+A field constant in one stage (the barycenter rate in ``open_water``, the obstacle fields
+before ``funnel``) has a running variance of about zero there; carried over at the weight
+of millions of observations it would normalise the next stage's values of that field to the
+clip bound for the rest of the run. At this weight the next stage's first few VecEnv steps
+(hundreds of slots each) re-estimate it, while the fields that keep their distribution keep
+their statistics.
+"""
+
+
 def wrap_training_env(args: Args, scenario: str, heldout: set[int], seed_offset: int, normalization: Any):
     """(the wrapped training VecEnv of ``scenario``, the raw one below the wrappers).
 
@@ -352,6 +364,8 @@ def wrap_training_env(args: Args, scenario: str, heldout: set[int], seed_offset:
             venv, norm_obs=statistics.norm_obs, norm_reward=statistics.norm_reward, gamma=args.gamma, clip_obs=10.0
         )
         venv.obs_rms, venv.ret_rms = statistics.obs_rms.copy(), statistics.ret_rms.copy()
+        for rms in (venv.obs_rms, venv.ret_rms):  # the new stage's data soon outweighs the old
+            rms.count = min(rms.count, CURRICULUM_STATISTICS_COUNT)
     elif args.norm_obs or args.norm_reward:
         venv = VecNormalize(venv, norm_obs=args.norm_obs, norm_reward=args.norm_reward, gamma=args.gamma, clip_obs=10.0)
     return venv, raw

@@ -23,9 +23,14 @@ What differs from ``python -m train.ppo --action-mode velocity``:
   residual recipe's 3e-4 / 0.1 the policy moved by a KL of 0.001 per update and learnt
   nothing visible in 2 M guidance steps.
 
+Up the ladder, ``--curriculum`` trains one model through the rungs in order (the
+normalisation statistics carried over): from scratch, ``transit`` is learnt far faster after
+``open_water`` than on its own (docs/training.md).
+
 Usage::
 
     python -m train.ppo_scratch --scenario open_water --total-timesteps 2000000
+    python -m train.ppo_scratch --curriculum open_water:1500000 transit --total-timesteps 4000000
     usv-formation evaluate --policy nsb --policy ppo:runs/open_water__velocity__seed0 --scenario open_water \\
         --set env.action_frame=heading
 """

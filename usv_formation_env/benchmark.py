@@ -30,12 +30,14 @@ measurement sets its step count (calibrated to the plan's seconds per repeat); e
 later sample times that same count.
 
 With :attr:`BenchmarkPlan.baseline_tree` (``usv-formation benchmark --baseline-tree
-PATH``), each measurement of this project is also sampled with ``usv_formation_env``
-imported from another checkout (its worker process starts with ``PYTHONPATH=PATH``, and
-runs this file's harness), interleaved with this tree's samples (the tree that goes
-first alternates between repeats), and the report gives per measurement the ratios
-this tree / baseline tree of the fastest chunks and of the median rates (the verdict
-takes the fastest chunks: :func:`_baseline_report` says why). The workers of this project use only the
+PATH``), each measurement of this project is then compared with ``usv_formation_env``
+imported from another checkout, in pairs of workers: one fresh process per tree (the
+baseline's starts with ``PYTHONPATH=PATH`` and runs this file's harness), both kept
+alive, each timing short chunks of steps in turn at the parent's request, so that the
+two trees see the same state of the machine within a fraction of a second
+(:func:`paired_comparison`). On a shared host, samples of a second taken a few seconds
+apart move by 10-20 % with the neighbours' load, more than a change of the code does;
+the ratio of two adjacent chunks does not. The workers of this project use only the
 public API (``parallel_env``, ``batched_env``, ``make_config``, ``nsb_action``,
 :class:`baselines.NSBPolicy`), so any checkout that has it can be the baseline; they
 import the package by absolute name inside their bodies, never at the top of this file.
@@ -72,7 +74,9 @@ SCENARIO = "paper2006"
 VMAS_MAX_REPEATS = 3
 """VMAS at B = 4096 takes long per step; its measurements take at most this many samples."""
 BASELINE_TOLERANCE = 0.05
-"""A measurement is flagged when this tree's fastest-chunk rate is below (1 - this) times the baseline's."""
+"""A measurement is flagged when the median over chunk pairs of this tree's speed / the baseline's is below 1 - this."""
+PAIRED_ROUNDS_PER_REPEAT = 5
+"""Against a baseline tree, each measurement times ``repeats`` x this many chunk pairs (one chunk per tree)."""
 SAMPLE_CHUNKS = 5
 """A sample's timed calls run in this many chunks, each timed (see :func:`take_sample`)."""
 WORKER_TIMEOUT_S = 1800.0
@@ -346,6 +350,8 @@ def _worker_main(argv: Sequence[str]) -> int:
         args["overrides"] = plan.overrides
     workload = WORKLOADS[request["kind"]](**args)
     steps, seconds, chunks = take_sample(workload, plan, request["steps"])
+    if request.get("serve"):
+        return _serve(workload, steps, seconds)
     package = sys.modules.get("usv_formation_env")
     reply = {
         "pid": os.getpid(),
@@ -360,6 +366,22 @@ def _worker_main(argv: Sequence[str]) -> int:
         "extra": workload.extra,
     }
     print(json.dumps(reply), flush=True)
+    return 0
+
+
+def _serve(workload: Workload, steps: int, seconds: float) -> int:
+    """A paired worker: announce itself, then time ``{"steps": N}`` chunks read from stdin until it closes."""
+    package = sys.modules.get("usv_formation_env")
+    ready = {"pid": os.getpid(), "package": getattr(package, "__file__", None), "name": workload.name}
+    print(
+        json.dumps({**ready, "batch": workload.batch, "agents": workload.agents, "steps": steps, "seconds": seconds}), flush=True
+    )
+    for line in sys.stdin:
+        count = int(json.loads(line)["steps"])
+        start = time.perf_counter()
+        for _ in range(count):
+            workload.step()
+        print(json.dumps({"seconds": time.perf_counter() - start}), flush=True)
     return 0
 
 
@@ -445,19 +467,11 @@ def measurements(plan: BenchmarkPlan) -> list[Measurement]:
     return out
 
 
-def schedule(plan_measurements: Sequence[Measurement], trees: int = 1) -> list[tuple[int, int, int]]:
-    """The run order as (repeat, measurement index, tree index): repeat by repeat, every measurement once.
-
-    Tree 0 is this checkout, tree 1 the baseline (this project's measurements only); the
-    tree that goes first alternates between repeats (this tree first in repeat 0, so the
-    first sample of each measurement, which sets its step count, is this tree's).
-    """
+def schedule(plan_measurements: Sequence[Measurement]) -> list[tuple[int, int]]:
+    """The run order as (repeat, measurement index): repeat by repeat, every measurement once."""
     order = []
     for repeat in range(max((m.repeats for m in plan_measurements), default=0)):
-        tree_order = range(trees) if repeat % 2 == 0 else range(trees - 1, -1, -1)
-        for index, m in enumerate(plan_measurements):
-            if m.unavailable is None and repeat < m.repeats:
-                order += [(repeat, index, t) for t in (tree_order if m.ours else (0,))]
+        order += [(repeat, i) for i, m in enumerate(plan_measurements) if m.unavailable is None and repeat < m.repeats]
     return order
 
 
@@ -475,12 +489,21 @@ def this_tree() -> Path:
     return Path(__file__).resolve().parents[1]
 
 
+def _worker_command(request: dict[str, Any], tree: Path) -> tuple[list[str], dict[str, str]]:
+    """The command line and environment of a worker process that imports the package from ``tree``."""
+    path = [str(tree), *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(path)}
+    return [sys.executable, "-c", _BOOT, __file__, json.dumps(request)], env
+
+
+def _imported_from(package: str | None, tree: Path) -> bool:
+    return package is not None and Path(package).resolve().is_relative_to(tree.resolve())
+
+
 def run_worker(m: Measurement, plan: BenchmarkPlan, tree: Path, steps: int | None) -> dict[str, Any] | str:
     """One sample of ``m`` in a fresh interpreter importing from ``tree``: the reply, or why the worker failed."""
     request = {"plan": plan_to_json(plan), "kind": m.kind, "args": dict(m.args), "steps": steps}
-    path = [str(tree), *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(path)}
-    command = [sys.executable, "-c", _BOOT, __file__, json.dumps(request)]
+    command, env = _worker_command(request, tree)
     try:
         proc = subprocess.run(command, capture_output=True, text=True, timeout=WORKER_TIMEOUT_S, env=env)
     except subprocess.TimeoutExpired:
@@ -492,38 +515,154 @@ def run_worker(m: Measurement, plan: BenchmarkPlan, tree: Path, steps: int | Non
     reply = json.loads(lines[-1])
     if reply["plan"] != request["plan"]:
         return f"the worker process read another plan: {reply['plan']} instead of {request['plan']}"
-    package = reply["package"]
-    if m.ours and (package is None or not Path(package).resolve().is_relative_to(tree.resolve())):
-        return f"the worker process imported usv_formation_env from {package}, not from {tree}"
+    if m.ours and not _imported_from(reply["package"], tree):
+        return f"the worker process imported usv_formation_env from {reply['package']}, not from {tree}"
     return reply
 
 
 def collect(
-    plan: BenchmarkPlan, plan_measurements: Sequence[Measurement], trees: Sequence[Path], log: Callable[[str], None] = print
-) -> tuple[list[list[list[dict[str, Any]]]], dict[str, str]]:
-    """Run the :func:`schedule`: (replies[measurement][tree] in repeat order, why each competitor that failed did).
+    plan: BenchmarkPlan, plan_measurements: Sequence[Measurement], tree: Path, log: Callable[[str], None] = print
+) -> tuple[list[list[dict[str, Any]]], dict[str, str]]:
+    """Run the :func:`schedule` with the package of ``tree``: (replies[measurement] in repeat order, why each competitor that failed did).
 
     A failed worker of this project's measurements raises :class:`BenchmarkError` naming the
-    measurement and the tree; a failed competitor is reported and not sampled again.
+    measurement; a failed competitor is reported and not sampled again.
     """
-    replies: list[list[list[dict[str, Any]]]] = [[[] for _ in trees] for _ in plan_measurements]
+    replies: list[list[dict[str, Any]]] = [[] for _ in plan_measurements]
     failed: dict[str, str] = {}
-    order = schedule(plan_measurements, len(trees))
+    order = schedule(plan_measurements)
     start = time.perf_counter()
-    for position, (repeat, index, t) in enumerate(order):
+    for position, (repeat, index) in enumerate(order):
         m = plan_measurements[index]
         if m.label not in failed:
-            first = replies[index][0]
-            reply = run_worker(m, plan, trees[t], first[0]["steps"] if first else None)
+            first = replies[index]
+            reply = run_worker(m, plan, tree, first[0]["steps"] if first else None)
             if isinstance(reply, str) and m.ours:
-                raise BenchmarkError(f"measurement {m.label!r} (repeat {repeat + 1}, tree {trees[t]}) failed: {reply}")
+                raise BenchmarkError(f"measurement {m.label!r} (repeat {repeat + 1}, tree {tree}) failed: {reply}")
             if isinstance(reply, str):
                 failed[m.label] = reply
             else:
-                replies[index][t].append(reply)
+                replies[index].append(reply)
         if position + 1 < len(order) and order[position + 1][0] != repeat:
             log(f"  repeat {repeat + 1} sampled ({position + 1} worker processes, {time.perf_counter() - start:.0f} s)")
     return replies, failed
+
+
+class _PairedWorker:
+    """A worker process of one tree that times chunks of steps on request (see :func:`_serve`)."""
+
+    def __init__(self, m: Measurement, plan: BenchmarkPlan, tree: Path) -> None:
+        import tempfile
+
+        self.label, self.tree = m.label, tree
+        request = {"plan": plan_to_json(plan), "kind": m.kind, "args": dict(m.args), "steps": None, "serve": True}
+        command, env = _worker_command(request, tree)
+        self._stderr = tempfile.TemporaryFile(mode="w+")
+        self.proc = subprocess.Popen(
+            command, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr, text=True
+        )
+
+    def reply(self) -> dict[str, Any]:
+        """The worker's next line of output; BenchmarkError if it died or stayed silent for WORKER_TIMEOUT_S."""
+        import selectors
+
+        with selectors.DefaultSelector() as selector:
+            selector.register(self.proc.stdout, selectors.EVENT_READ)
+            line = self.proc.stdout.readline() if selector.select(WORKER_TIMEOUT_S) else None
+        if not line:
+            self.proc.kill()
+            self.proc.wait()
+            self._stderr.seek(0)
+            tail = " | ".join(self._stderr.read().strip().splitlines()[-3:]) or "no output"
+            why = "took too long" if line is None else f"exited with status {self.proc.returncode}"
+            raise BenchmarkError(f"measurement {self.label!r} (paired worker, tree {self.tree}) {why}: {tail}")
+        return json.loads(line)
+
+    def chunk(self, steps: int) -> float:
+        """Seconds the worker took for ``steps`` steps."""
+        self.proc.stdin.write(json.dumps({"steps": steps}) + "\n")
+        self.proc.stdin.flush()
+        return float(self.reply()["seconds"])
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.stdin.close()
+            try:
+                self.proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._stderr.close()
+
+
+def paired_comparison(
+    plan: BenchmarkPlan, plan_measurements: Sequence[Measurement], trees: Sequence[Path], log: Callable[[str], None] = print
+) -> dict[str, Any]:
+    """This tree's speed over the baseline tree's, per measurement of this project (1 = as fast).
+
+    Per measurement, one worker process per tree (``trees[0]`` this checkout, ``trees[1]``
+    the baseline) builds the workload and warms it up as a sample does, then the two time
+    chunks of the same step count in turn, ``plan.repeats * PAIRED_ROUNDS_PER_REPEAT``
+    rounds, the tree that goes first alternating; a chunk lasts about ``seconds_per_repeat /
+    SAMPLE_CHUNKS`` (its step count set from this tree's warm-up). Each round gives one
+    ratio (baseline's seconds / this tree's); the verdict takes their median.
+    """
+    comparison: dict[str, Any] = {}
+    log(
+        f"this tree / baseline tree {trees[1]} (env-steps/s, medians over chunks; speed ratio: median over"
+        f" chunk pairs, flagged below {1.0 - BASELINE_TOLERANCE:.2f}):"
+    )
+    log(f"  {'':<34} {'this tree':>12} {'baseline':>12} {'ratio':>7}  (quartiles of the pairs)")
+    for m in plan_measurements:
+        if not m.ours or m.unavailable is not None:
+            continue
+        workers = [_PairedWorker(m, plan, tree) for tree in trees]
+        try:
+            ready = [w.reply() for w in workers]
+            for w, r in zip(workers, ready):
+                if not _imported_from(r["package"], w.tree):
+                    raise BenchmarkError(f"measurement {m.label!r}: the paired worker imported {r['package']}, not {w.tree}")
+            steps = max(1, round(ready[0]["steps"] / ready[0]["seconds"] * plan.seconds_per_repeat / SAMPLE_CHUNKS))
+            seconds: list[list[float]] = [[], []]
+            for round_ in range(plan.repeats * PAIRED_ROUNDS_PER_REPEAT):
+                for t in (0, 1) if round_ % 2 == 0 else (1, 0):
+                    seconds[t].append(workers[t].chunk(steps))
+        finally:
+            for w in workers:
+                w.close()
+        ratios = [base / this for this, base in zip(*seconds)]
+        q1, median, q3 = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else (ratios * 3)
+        rates = [steps * ready[0]["batch"] / statistics.median(times) for times in seconds]
+        within = median >= 1.0 - BASELINE_TOLERANCE
+        comparison[m.label] = {
+            "this_tree_env_steps_per_s": rates[0],
+            "baseline_env_steps_per_s": rates[1],
+            "steps_per_chunk": steps,
+            "pairs": len(ratios),
+            "ratio": median,
+            "ratio_quartiles": [q1, q3],
+            "ratios": ratios,
+            "worker_pids": [r["pid"] for r in ready],
+            "within_tolerance": within,
+        }
+        log(
+            f"  {m.label:<34} {rates[0]:>12,.0f} {rates[1]:>12,.0f} {median:>7.3f}  ({q1:.3f} .. {q3:.3f})"
+            f"{'' if within else '  SLOWER'}"
+        )
+    slowest = min(comparison, key=lambda label: comparison[label]["ratio"], default=None)
+    verdict = all(c["within_tolerance"] for c in comparison.values())
+    if slowest is not None:
+        log(
+            f"  slowest: {slowest} at {comparison[slowest]['ratio']:.3f}; no measurement slower by more than"
+            f" {BASELINE_TOLERANCE:.0%}: {'met' if verdict else 'NOT met'}"
+        )
+    return {
+        "tree": str(trees[1]),
+        "tolerance": BASELINE_TOLERANCE,
+        "comparison": comparison,
+        "slowest": slowest,
+        "within_tolerance": verdict,
+    }
 
 
 # --------------------------------------------------------------------------- parent side: the report
@@ -573,9 +712,8 @@ def run_benchmark(plan: BenchmarkPlan, log: Callable[[str], None] = print) -> di
         trees.append(baseline)
     report: dict[str, Any] = {"plan": plan_to_json(plan), "machine": machine_info(), "results": [], "unavailable": {}}
     plan_measurements = measurements(plan)
-    log(f"sampling: one fresh process per measurement and repeat, interleaved ({', '.join(map(str, trees))})")
-    replies, failed = collect(plan, plan_measurements, trees, log)
-    report["machine"]["load_average_after"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+    log(f"sampling: one fresh process per measurement and repeat, interleaved ({trees[0]})")
+    replies, failed = collect(plan, plan_measurements, trees[0], log)
 
     by_key: dict[tuple[Any, ...], dict[str, Any] | None] = {}
     section = None
@@ -589,7 +727,7 @@ def run_benchmark(plan: BenchmarkPlan, log: Callable[[str], None] = print) -> di
             log(f"  {m.label:<34} not measured: {reason}")
             by_key[m.key] = None
             continue
-        by_key[m.key] = result = _result(m, samples[0])
+        by_key[m.key] = result = _result(m, samples)
         report["results"].append(result)
         log(_line(m.label, result))
 
@@ -602,7 +740,8 @@ def run_benchmark(plan: BenchmarkPlan, log: Callable[[str], None] = print) -> di
     for key, (value, bound, met) in targets.items():
         log(f"  {key:<44} {value:>8.2f} (bound {bound}) {'met' if met else 'NOT met'}")
     if len(trees) > 1:
-        report["baseline"] = _baseline_report(plan_measurements, replies, trees[1], log)
+        report["baseline"] = paired_comparison(plan, plan_measurements, trees, log)
+    report["machine"]["load_average_after"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
     return report
 
 
@@ -649,71 +788,6 @@ def _targets(ratios: dict[str, float]) -> dict[str, tuple[float, float, bool]]:
             value = ratios[key]
             out[key] = (value, bound, value >= bound if at_least else value <= bound)
     return out
-
-
-def _baseline_report(
-    plan_measurements: Sequence[Measurement],
-    replies: list[list[list[dict[str, Any]]]],
-    tree: Path,
-    log: Callable[[str], None],
-) -> dict[str, Any]:
-    """This tree's rate over the baseline tree's, per measurement of this project (1 = as fast).
-
-    Two estimates are given: the ratio of the median rates of the samples, and the ratio of the
-    fastest chunks (each sample times :data:`SAMPLE_CHUNKS` chunks; the fastest of a tree's
-    repeats x chunks). The verdict uses the second: another process on the machine only ever
-    lengthens a chunk, so the fastest one is the closest to the cost of the code itself, while a
-    median of one-second samples on a shared host moves by 10-20 % between two runs of the same
-    tree. The medians stay in the report for a reader who wants the typical rate.
-    """
-    results, comparison = [], {}
-    log(
-        f"this tree / baseline tree {tree} (env-steps/s; flagged when the fastest-chunk ratio is below"
-        f" {1.0 - BASELINE_TOLERANCE:.2f}):"
-    )
-    log(f"  {'':<34} {'this tree':>12} {'baseline':>12} {'fastest':>8} {'median':>7}  paired by repeat (min .. max)")
-    for m, samples in zip(plan_measurements, replies):
-        if not m.ours:
-            continue
-        current, base = _result(m, samples[0]), _result(m, samples[1])
-        results.append(base)
-        paired = [c / b for c, b in zip(current["env_steps_per_s_samples"], base["env_steps_per_s_samples"])]
-        ratio = current["env_steps_per_s"] / base["env_steps_per_s"]
-        fastest = current["env_steps_per_s_best_chunk"] / base["env_steps_per_s_best_chunk"]
-        within = fastest >= 1.0 - BASELINE_TOLERANCE
-        comparison[m.label] = {
-            "this_tree_env_steps_per_s": current["env_steps_per_s"],
-            "baseline_env_steps_per_s": base["env_steps_per_s"],
-            "this_tree_best_chunk_env_steps_per_s": current["env_steps_per_s_best_chunk"],
-            "baseline_best_chunk_env_steps_per_s": base["env_steps_per_s_best_chunk"],
-            "ratio": ratio,
-            "best_chunk_ratio": fastest,
-            "paired_ratio_median": statistics.median(paired),
-            "paired_ratio_min": min(paired),
-            "paired_ratio_max": max(paired),
-            "within_tolerance": within,
-        }
-        log(
-            f"  {m.label:<34} {current['env_steps_per_s_best_chunk']:>12,.0f} {base['env_steps_per_s_best_chunk']:>12,.0f}"
-            f" {fastest:>8.3f} {ratio:>7.3f}  {statistics.median(paired):.3f} ({min(paired):.3f} .. {max(paired):.3f})"
-            f"{'' if within else '  SLOWER'}"
-        )
-    slowest = min(comparison, key=lambda label: comparison[label]["best_chunk_ratio"], default=None)
-    verdict = all(c["within_tolerance"] for c in comparison.values())
-    if slowest is not None:
-        log(
-            f"  slowest: {slowest} at {comparison[slowest]['best_chunk_ratio']:.3f} (fastest chunks); no measurement"
-            f" slower by more than {BASELINE_TOLERANCE:.0%}: {'met' if verdict else 'NOT met'}"
-        )
-    return {
-        "tree": str(tree),
-        "tolerance": BASELINE_TOLERANCE,
-        "estimator": "best_chunk_ratio",
-        "results": results,
-        "comparison": comparison,
-        "slowest": slowest,
-        "within_tolerance": verdict,
-    }
 
 
 def write_json(report: dict[str, Any], path: Path) -> None:

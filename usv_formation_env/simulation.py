@@ -230,9 +230,14 @@ class FleetSimulation:
             self._reference_table = self._build_reference_table()
         if self._reference_table:
             times, sigma, rate = self._reference_table
-            index = (time * self._inverse_guidance_dt + 0.5).astype(np.intp)
-            if index.max(initial=0) < len(times) and (times[index] == time).all():
-                return sigma[index], rate[index]
+            if time.shape == (1,):  # one episode: the same lookup in scalar arithmetic, a few numpy calls fewer
+                k = int(float(time[0]) * self._inverse_guidance_dt + 0.5)
+                if k < len(times) and times[k] == time[0]:
+                    return sigma[k : k + 1].copy(), rate[k : k + 1].copy()
+            else:
+                index = (time * self._inverse_guidance_dt + 0.5).astype(np.intp)
+                if index.max(initial=0) < len(times) and (times[index] == time).all():
+                    return sigma[index], rate[index]
         return quintic_path(time, self.world.path_start, self.world.path_goal, self.world.path_duration)
 
     def _build_reference_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | tuple[()]:

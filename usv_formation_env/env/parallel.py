@@ -367,7 +367,7 @@ class UsvFormationEnv(ParallelEnv):
                 type(v) is np.ndarray and v.dtype == np.float32 and v.shape == self._action_shape for v in values
             ):
                 out = np.array(values)[None]
-                if ((out >= np.float32(-1.0)) & (out <= np.float32(1.0))).all():
+                if out.min() >= np.float32(-1.0) and out.max() <= np.float32(1.0):  # False for NaN too
                     return out
         unknown = sorted((a for a in actions if a not in self.agents), key=str)
         if unknown:
