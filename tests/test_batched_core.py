@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 import usv_formation_env as usv
 from usv_formation_env.cli import main
@@ -39,15 +40,16 @@ def test_replace_episodes_pads_the_obstacle_field():
     assert tally.obstacle_contact.shape == (3, 8, 3)
 
 
-def test_reference_table_equals_the_quintic_bit_for_bit():
-    sim = FleetSimulation(usv.make_config("paper2006"), batch_size=2)
-    state = sim.reset([0, 1])
+@pytest.mark.parametrize("batch", [1, 2])  # one episode takes a scalar path of its own
+def test_reference_table_equals_the_quintic_bit_for_bit(batch):
+    sim = FleetSimulation(usv.make_config("paper2006"), batch_size=batch)
+    state = sim.reset(list(range(batch)))
     times = [state.time]
     for _ in range(sim.config.simulation.guidance_steps + 3):
-        state, _ = sim.step(state, np.zeros((2, 8, 2)))
+        state, _ = sim.step(state, np.zeros((batch, 8, 2)))
         times.append(state.time)
     world = sim.world
-    for time in [*times, np.array([3.05, 0.1]), np.array([0.0, 1e6])]:
+    for time in [*times, np.array([3.05, 0.1])[:batch], np.array([1e6, 0.0])[:batch]]:
         direct = quintic_path(time, world.path_start, world.path_goal, world.path_duration)
         table = sim.barycenter_reference(time)
         assert all(np.array_equal(a, b) for a, b in zip(direct, table))
