@@ -75,3 +75,23 @@ def test_benchmark_command_quick(tmp_path, capsys):
     )
     assert report["machine"]["cores"] and "pettingzoo: NSB step cost / random step cost - 1" in report["ratios"]
     assert "PettingZoo env, random" in capsys.readouterr().out
+
+
+def test_restart_starts_new_episodes_where_asked_and_leaves_the_others_alone():
+    env = usv.batched_env(scenario="open_water", num_envs=3, action_mode="velocity")
+    env.reset(seed=[10, 11, 12])
+    zeros = np.zeros((3, env.n_vessels, 2), np.float32)
+    for _ in range(4):
+        env.step(zeros)
+    before = env.fleet_state
+    observations = env.restart([1])
+    assert env.episode_steps.tolist() == [4, 0, 4]
+    assert env.episode_seeds[[0, 2]].tolist() == [10, 12] and env.episode_seeds[1] != 11
+    after = env.fleet_state
+    assert np.array_equal(after.eta[[0, 2]], before.eta[[0, 2]]) and not np.array_equal(after.eta[1], before.eta[1])
+    assert np.array_equal(observations, env.observations())
+    for bad in ([3], [-1], [0, 0], [[0]], [0.5]):
+        with pytest.raises(ValueError, match=r"episode indices in \[0, 3\)"):
+            env.restart(bad)
+    env.step(zeros)  # still usable
+    assert env.episode_steps.tolist() == [5, 1, 5]

@@ -160,6 +160,11 @@ class Args:
         "training only: guidance steps each action is held for, rewards summed (train/shaping.py ActionRepeat); "
         "--gamma is then per decision; evaluations act every step",
     )
+    stagger_starts: bool = option(
+        False,
+        "training only: end each episode's first run at a random step (train/shaping.py StaggeredStarts), so that "
+        "the episodes of a rollout spread over the mission's phases instead of all sitting at the same one",
+    )
     norm_obs: bool = option(True, "normalise observations with running statistics (saved with the model)")
     norm_reward: bool = option(True, "scale rewards by a running estimate of the return's std (training only)")
     eval_scenarios: tuple[str, ...] = option(("paper2006",), "scenarios of the periodic evaluation")
@@ -320,22 +325,11 @@ def make_training_env(args: Args, heldout: set[int], seed_offset: int = 0):
     )
 
 
-CURRICULUM_STATISTICS_COUNT = 10_000.0
-"""Weight, in observations, that the normalisation statistics of a finished curriculum stage keep in the next.
-
-A field constant in one stage (the barycenter rate in ``open_water``, the obstacle fields
-before ``funnel``) has a running variance of about zero there; carried over at the weight
-of millions of observations it would normalise the next stage's values of that field to the
-clip bound for the rest of the run. At this weight the next stage's first few VecEnv steps
-(hundreds of slots each) re-estimate it, while the fields that keep their distribution keep
-their statistics.
-"""
-
-
 def wrap_training_env(args: Args, scenario: str, heldout: set[int], seed_offset: int, normalization: Any):
     """(the wrapped training VecEnv of ``scenario``, the raw one below the wrappers).
 
-    The wrappers, innermost first: VecMonitor (the logged returns are the team reward's), the
+    The wrappers, innermost first: the staggered first episodes (``--stagger-starts``),
+    VecMonitor (the logged returns are the team reward's), the
     training-only shaping and per-vessel distance term, the action repeat, VecNormalize.
     ``normalization``: None (new statistics, if ``--norm-obs``/``--norm-reward``), the path
     of saved statistics (a resumed run), or the VecNormalize of the previous curriculum
@@ -344,7 +338,12 @@ def wrap_training_env(args: Args, scenario: str, heldout: set[int], seed_offset:
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     raw = make_training_env(dataclasses.replace(args, scenario=scenario), heldout, seed_offset)
-    venv = VecMonitor(raw)
+    venv = raw
+    if args.stagger_starts:
+        from train.shaping import StaggeredStarts
+
+        venv = StaggeredStarts(venv, seed=args.seed * 1_000_003 + seed_offset)
+    venv = VecMonitor(venv)
     if args.shaping > 0 or args.vessel_distance > 0:
         from train.shaping import SlotProgressShaping
 
@@ -364,8 +363,6 @@ def wrap_training_env(args: Args, scenario: str, heldout: set[int], seed_offset:
             venv, norm_obs=statistics.norm_obs, norm_reward=statistics.norm_reward, gamma=args.gamma, clip_obs=10.0
         )
         venv.obs_rms, venv.ret_rms = statistics.obs_rms.copy(), statistics.ret_rms.copy()
-        for rms in (venv.obs_rms, venv.ret_rms):  # the new stage's data soon outweighs the old
-            rms.count = min(rms.count, CURRICULUM_STATISTICS_COUNT)
     elif args.norm_obs or args.norm_reward:
         venv = VecNormalize(venv, norm_obs=args.norm_obs, norm_reward=args.norm_reward, gamma=args.gamma, clip_obs=10.0)
     return venv, raw

@@ -33,7 +33,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepR
 
 from usv_formation_env.observation import Layout
 
-__all__ = ["TARGET_FIELDS", "ActionRepeat", "SlotProgressShaping", "target_distance"]
+__all__ = ["TARGET_FIELDS", "ActionRepeat", "SlotProgressShaping", "StaggeredStarts", "target_distance"]
 
 TARGET_FIELDS = ("slot_x", "slot_y", "barycenter_error_x", "barycenter_error_y")
 """The observation fields of a vessel's target vector, in the order :func:`target_distance` reads them."""
@@ -124,3 +124,54 @@ class ActionRepeat(VecEnvWrapper):
             if ended.all():
                 break
         return observations, total, ended, kept
+
+
+class StaggeredStarts(VecEnvWrapper):
+    """Training only: the first episode of each batch episode ends at a random step, then every episode runs whole.
+
+    Every episode of the batched env starts at the same reset and lasts the same number of
+    steps, so without this the episodes of a rollout all sit at the same phase of the
+    mission for ever (a rollout of 32 decisions of 0.5 s covers 16 s of a 120 s mission):
+    each update then sees one phase only, forming up or following the path or holding
+    station, and the next update another. Cutting each first episode at a step drawn
+    uniformly from [1, mission steps) spreads the episodes over the phases from the first
+    reset on; a cut episode is reported as truncated (``TimeLimit.truncated``, its terminal
+    observation in the infos), like an episode that ran to its end.
+
+    Args:
+        venv: a :class:`~usv_formation_env.env.sb3.VesselSlotVecEnv` (the raw slot VecEnv).
+        seed: of the cut steps.
+    """
+
+    def __init__(self, venv: VecEnv, seed: int) -> None:
+        super().__init__(venv)
+        self.batch = venv.batch
+        self.n_vessels = venv.n_vessels
+        self._rng = np.random.default_rng(seed)
+        self._cut = np.zeros(self.batch.num_envs, dtype=np.int64)  # step that ends the first episode, 0: none
+
+    def reset(self) -> VecEnvObs:
+        observations = self.venv.reset()
+        steps = self.batch.config.simulation.guidance_steps
+        self._cut = (
+            self._rng.integers(1, steps, size=self.batch.num_envs) if steps > 1 else np.zeros(self.batch.num_envs, dtype=np.int64)
+        )
+        return observations
+
+    def step_wait(self) -> VecEnvStepReturn:
+        observations, rewards, dones, infos = self.venv.step_wait()
+        n = self.n_vessels
+        ended = dones.reshape(-1, n)[:, 0]
+        self._cut[ended] = 0  # an episode that ended by itself needs no cut
+        cut = np.flatnonzero((self._cut > 0) & (self.batch.episode_steps >= self._cut))
+        if cut.size:
+            self._cut[cut] = 0
+            final = observations.copy()
+            observations = self.batch.restart(cut).reshape(self.num_envs, -1)
+            infos = list(infos)
+            dones = dones.copy()
+            for b in cut:
+                for k in range(b * n, (b + 1) * n):
+                    infos[k] = {"terminal_observation": final[k], "TimeLimit.truncated": True, "cut": True}
+                    dones[k] = True
+        return observations, rewards, dones, infos

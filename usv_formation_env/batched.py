@@ -455,6 +455,29 @@ class BatchedFleetEnv:
         self._returns[episodes] = 0.0
         self._set_reset_infos()
 
+    def restart(self, episodes: Sequence[int] | np.ndarray) -> np.ndarray:
+        """End the given episodes now and start new ones, each with the next seed of its slot.
+
+        What an autoreset env does to an episode that finishes, on request (a trainer that
+        cuts episodes short, e.g. to spread the episodes of a batch over the mission's
+        phases); the others go on untouched. Returns the observations (B, n, D);
+        ``reset_infos`` then holds the initial metrics. ValueError for an index outside
+        [0, B) or a repeated one.
+        """
+        if self._state is None:
+            raise RuntimeError("restart() called before reset(): call reset(seed=...) first")
+        index = np.asarray(episodes)
+        if index.ndim != 1 or (index.size and not np.issubdtype(index.dtype, np.integer)):
+            raise ValueError(f"episodes={episodes!r} must be a sequence of episode indices in [0, {self.num_envs})")
+        index = index.astype(np.intp)
+        if index.size and (index.min() < 0 or index.max() >= self.num_envs or len(set(index.tolist())) != index.size):
+            raise ValueError(f"episodes={episodes!r} must be distinct episode indices in [0, {self.num_envs})")
+        if index.size:
+            self._restart(index)
+            self._finished = self._finished.copy()
+            self._finished[index] = False
+        return self.observations()
+
     # ------------------------------------------------------------ step
     def check_actions(self, actions: Any) -> np.ndarray:
         """``actions`` as a float32 array (B, n, 2) after the checks of the module docstring."""
