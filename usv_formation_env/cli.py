@@ -360,8 +360,8 @@ def _add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         default=None,
         metavar="PATH",
-        help="also measure this project's envs with usv_formation_env imported from the checkout at PATH, interleaved,"
-        " and report this tree / baseline per measurement",
+        help="also compare this project's envs with usv_formation_env imported from the checkout at PATH: a worker"
+        " process per tree, chunks of steps timed in turn; reports this tree's speed / the baseline's per measurement",
     )
     add_set_argument(parser)
 
