@@ -367,6 +367,13 @@ def _episodes(result: Any, scenario: str, policy: str) -> list[dict[str, float]]
     return [{"seed": seed, **run} for seed, run in zip(result.seeds, result.episodes[scenario][policy])]
 
 
+def _resumptions(directory: Path) -> int:
+    """How many times the cell's training was resumed (the ``--resume`` commands in its ``train.log``)."""
+    log = directory / "train.log"
+    lines = log.read_text().splitlines() if log.is_file() else []
+    return sum(line.startswith("$ ") and line.endswith(" --resume") for line in lines)
+
+
 def evaluate_cell(args: Args, cell: Cell, directory: Path, train_seconds: float | None) -> dict[str, Any]:
     """Score the cell's model on the held-out seeds and write its ``cell.json``; the cell's record."""
     from usv_formation_env.benchmark import machine_info
@@ -400,6 +407,7 @@ def evaluate_cell(args: Args, cell: Cell, directory: Path, train_seconds: float 
             "env_share": throughput.get("env_share"),
             "torch_threads": int(run_args.get("torch_threads", args.torch_threads)),
             "subprocess_wall_time_s": train_seconds,
+            "resumed": _resumptions(directory),
         },
         "evaluation_wall_time_s": time.perf_counter() - start,
         "machine": machine_info(),

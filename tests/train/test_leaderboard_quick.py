@@ -75,3 +75,20 @@ def test_a_cell_retrained_with_the_same_seed_reproduces_its_evaluation_exactly(q
     board = json.loads((out / "leaderboard.json").read_text())
     assert board["grid"]["finished"] == 1 and len(board["grid"]["missing"]) == 3, "the other cells are listed as missing"
     assert board["policies"]["residual_ppo"]["runs"] == 0 and board["policies"]["residual_ppo"]["normalized_score"]["iqm"] is None
+
+
+@pytest.mark.slow
+def test_a_cell_interrupted_in_training_resumes_from_its_last_checkpoint(tmp_path):
+    name = "open_water__residual_ppo__seed0"
+    argv = ["--quick", "--out", str(tmp_path), "--cells", name]
+    assert leaderboard.main(argv) == 0
+    directory = tmp_path / "cells" / name
+    for path in (directory / "final_model.zip", directory / "throughput.json", directory / leaderboard.CELL_FILE):
+        path.unlink()
+    for path in (directory / "checkpoints").glob("*512_steps*"):
+        path.unlink()  # as if stopped between the checkpoints at 256 and 512 agent-steps
+    assert leaderboard.cell_state(directory) == "interrupted"
+    assert leaderboard.main(argv) == 0
+    record = json.loads((directory / leaderboard.CELL_FILE).read_text())
+    assert record["training"]["resumed"] == 1 and record["training"]["agent_steps"] == leaderboard.QUICK["budget"]
+    assert "resuming" in (directory / "train.log").read_text()
