@@ -39,7 +39,7 @@ Outputs in ``OUT``
 - ``cells/NAME/``: the recipe's run directory (model, ``evaluations.csv``, ``throughput.json``,
   TensorBoard logs, checkpoints), ``train.log`` (the recipe's output) and ``cell.json`` (the
   cell's evaluation, per episode, its learning curve and its training figures: the report
-  needs only these files);
+  reads only these and ``scripted/``);
 - ``scripted/SCENARIO.json``: the scripted references' episodes on the held-out seeds;
 - ``leaderboard.json``: ``{"policies": {NAME: {"normalized_score": {"iqm", "mean", "ci95":
   {"iqm": [lo, hi], "mean": [lo, hi]}}, "collision_rate", ...}}, "scenarios": {...},
