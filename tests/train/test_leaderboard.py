@@ -176,3 +176,21 @@ def test_the_normalised_score_refuses_references_that_give_no_scale():
     np.testing.assert_array_equal(normalized_score([-200.0, -10.0, 0.0], -200.0, -10.0), [0.0, 1.0, 200 / 190])
     with pytest.raises(ValueError, match="must be finite and differ"):
         normalized_score(1.0, -5.0, -5.0)
+
+
+@pytest.mark.parametrize("name", sorted(leaderboard.LEARNERS))
+def test_every_learners_recipe_accepts_the_cell_command(name, tmp_path):
+    import importlib
+
+    from train import ppo
+
+    args = parse_args(["--learners", name, "--max-time", "5", "--", "--verbose", "0"])
+    command = recipe_command(args, Cell(scenario="open_water", learner=name, seed=1), tmp_path, resume=True)
+    recipe = importlib.import_module(leaderboard.get_learner(name).module)
+    if hasattr(recipe, "parse_args"):
+        parsed = recipe.parse_args(command[3:])
+    else:  # a sibling recipe of train.ppo: its main parses train.ppo's arguments with its own defaults
+        parsed = ppo.parse_args(command[3:], getattr(recipe, "SCRATCH_DEFAULTS", None))
+    assert (parsed.scenario, parsed.seed, parsed.run_dir, parsed.resume) == ("open_water", 1, str(tmp_path), True)
+    assert (parsed.total_timesteps, parsed.max_time, parsed.eval_max_time) == (args.budget, 5.0, 5.0)
+    assert parsed.throughput_seconds == 0.0 and parsed.torch_threads == 1 and not parsed.progress_bar
