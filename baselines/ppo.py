@@ -1,8 +1,10 @@
-"""A trained stable-baselines3 PPO model (from ``train/ppo.py``) as a policy of the ``usv_formation_v0`` env.
+"""A trained stable-baselines3 model of a ``train/`` recipe as a policy of the ``usv_formation_v0`` env.
 
-A run directory of ``train/ppo.py`` (or a shipped copy of one) holds
+A run directory of ``train/ppo.py`` (or of a recipe on its machinery: ``train/sac.py``,
+``train/ppo_centralized.py``; or a shipped copy of one) holds
 
-- ``final_model.zip``: the SB3 PPO model (one policy shared by every vessel);
+- ``final_model.zip``: the SB3 model (PPO or SAC; one policy shared by every vessel, or
+  one for the whole fleet);
 - ``final_vecnormalize.pkl``: the SB3 ``VecNormalize`` statistics the model was
   trained with (absent when the run did not normalise observations);
 - ``args.json``: the training arguments (action mode, scenario, ...);
@@ -10,10 +12,12 @@ A run directory of ``train/ppo.py`` (or a shipped copy of one) holds
   versions lack it), so that a policy refuses an env whose action frame, action units or
   observation sizes differ from those it was trained with.
 
-:class:`PPOPolicy` applies the saved observation normalisation and acts
-deterministically (the mean of the Gaussian, clipped to the action box), so the same
-seeds always give the same episodes. torch and stable-baselines3 are imported when a
-model is loaded, not when this module is.
+:class:`SavedModel` (of any algorithm; :class:`SavedPPO` here, ``SavedSAC`` in
+:mod:`baselines.sac`) applies the saved observation normalisation and acts
+deterministically (the mean action, clipped to the action box), so the same seeds always
+give the same episodes; :class:`ModelPolicy` (:class:`PPOPolicy` here) runs one on every
+vessel's observation. torch and stable-baselines3 are imported when a model is loaded,
+not when this module is.
 """
 
 from __future__ import annotations
@@ -22,13 +26,23 @@ import json
 import pickle
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from .base import Policy
 
-__all__ = ["ENV_CONFIG_FILE", "MATCHED_ENV_FIELDS", "MODEL_FILE", "NORMALIZE_FILE", "PPOPolicy", "SavedPPO", "resolve_model_path"]
+__all__ = [
+    "ENV_CONFIG_FILE",
+    "MATCHED_ENV_FIELDS",
+    "MODEL_FILE",
+    "NORMALIZE_FILE",
+    "ModelPolicy",
+    "PPOPolicy",
+    "SavedModel",
+    "SavedPPO",
+    "resolve_model_path",
+]
 
 MODEL_FILE = "final_model.zip"
 NORMALIZE_FILE = "final_vecnormalize.pkl"
@@ -38,12 +52,13 @@ MATCHED_ENV_FIELDS = ("action_frame", "velocity_scale", "residual_scale", "k_nea
 """``EnvConfig`` fields that must be the same in training and evaluation: they give the actions and observations their meaning."""
 
 
-def resolve_model_path(path: str | Path) -> tuple[Path, Path | None, dict[str, Any]]:
+def resolve_model_path(path: str | Path, algorithm: str = "PPO") -> tuple[Path, Path | None, dict[str, Any]]:
     """The model zip, its normalisation file (or None) and its training arguments for ``path``.
 
     ``path`` is a run directory (its ``final_model.zip`` is used) or a model ``.zip``; a
     checkpoint ``ckpt_<steps>_steps.zip`` pairs with ``vecnormalize_<steps>_steps.pkl``
-    beside it, any other zip with ``final_vecnormalize.pkl`` beside it.
+    beside it, any other zip with ``final_vecnormalize.pkl`` beside it. ``algorithm``
+    names the model in the error when there is none.
     """
     path = Path(path)
     if path.is_dir():
@@ -53,7 +68,7 @@ def resolve_model_path(path: str | Path) -> tuple[Path, Path | None, dict[str, A
     else:
         model = path.with_suffix(".zip")
     if not model.is_file():
-        raise FileNotFoundError(f"no PPO model at {model}: pass a run directory of train/ppo.py or a model .zip")
+        raise FileNotFoundError(f"no {algorithm} model at {model}: pass a run directory of a train/ recipe or a model .zip")
     stem = model.stem
     if stem.startswith("ckpt_"):
         normalize = model.with_name("ckpt_vecnormalize_" + stem.removeprefix("ckpt_") + ".pkl")
@@ -67,23 +82,29 @@ def resolve_model_path(path: str | Path) -> tuple[Path, Path | None, dict[str, A
     return model, normalize if normalize.is_file() else None, args
 
 
-class SavedPPO:
-    """A loaded PPO model with its normalisation: ``act(observations) -> actions`` on arrays.
+class SavedModel:
+    """A loaded SB3 model with its normalisation: ``act(observations) -> actions`` on arrays.
+
+    ``ALGORITHM`` is the stable-baselines3 class that loads it; deterministic actions are
+    those of SB3's ``predict(deterministic=True)``, clipped to the action box.
 
     Args:
         path: see :func:`resolve_model_path`.
         device: torch device for inference (default "cpu").
     """
 
+    ALGORITHM: ClassVar[str] = "PPO"
+
     def __init__(self, path: str | Path, device: str = "cpu") -> None:
         try:
-            from stable_baselines3 import PPO
+            import stable_baselines3
         except ImportError as exc:
             raise ImportError(
-                'loading a PPO policy needs torch and stable-baselines3: pip install -c constraints.txt -e ".[train]"'
+                f"loading a {self.ALGORITHM} policy needs torch and stable-baselines3: "
+                'pip install -c constraints.txt -e ".[train]"'
             ) from exc
-        self.model_path, self.normalize_path, self.train_args = resolve_model_path(path)
-        self.model = PPO.load(self.model_path, device=device)
+        self.model_path, self.normalize_path, self.train_args = resolve_model_path(path, self.ALGORITHM)
+        self.model = getattr(stable_baselines3, self.ALGORITHM).load(self.model_path, device=device)
         self.normalizer = None
         if self.normalize_path is not None:
             with open(self.normalize_path, "rb") as f:
@@ -102,8 +123,12 @@ class SavedPPO:
             return obs
         return self.normalizer.normalize_obs(obs).astype(np.float32)
 
+    def deterministic_actions(self, normalized: np.ndarray) -> np.ndarray:
+        """The model's deterministic actions (K, action_dim) of normalised observations (K, obs_dim), unclipped."""
+        return self.model.predict(normalized, deterministic=True)[0]
+
     def act(self, observations: np.ndarray) -> np.ndarray:
-        """Deterministic actions, float32 in [-1, 1], shape (..., 2), of observations (..., obs_dim)."""
+        """Deterministic actions, float32 in [-1, 1], shape (..., action_dim), of observations (..., obs_dim)."""
         obs = np.asarray(observations, dtype=np.float32)
         if obs.shape[-1] != self.obs_dim:
             raise ValueError(
@@ -111,47 +136,67 @@ class SavedPPO:
                 f"(action mode {self.action_mode!r}): evaluate it in the env settings it was trained in"
             )
         flat = self.normalize(obs.reshape(-1, self.obs_dim))
+        actions = np.clip(np.asarray(self.deterministic_actions(flat), dtype=np.float32), -1.0, 1.0)
+        return actions.reshape(*obs.shape[:-1], -1)
+
+
+class SavedPPO(SavedModel):
+    """A loaded PPO model (:class:`SavedModel`); its deterministic action is the Gaussian's mean."""
+
+    ALGORITHM: ClassVar[str] = "PPO"
+
+    def deterministic_actions(self, normalized: np.ndarray) -> np.ndarray:
         import torch
 
         # the Gaussian's mean, computed as SB3's predict(deterministic=True) does, without its per-call overhead
         policy = self.model.policy
         with torch.no_grad():
-            features = policy.extract_features(torch.as_tensor(flat), policy.pi_features_extractor)
+            features = policy.extract_features(torch.as_tensor(normalized), policy.pi_features_extractor)
             mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
-        actions = np.clip(mean.numpy().astype(np.float32), -1.0, 1.0)
-        return actions.reshape(*obs.shape[:-1], -1)
+        return mean.numpy()
 
 
-class PPOPolicy(Policy):
-    """A trained PPO model as a policy: ``policy(observations) -> {agent: action}``.
+class ModelPolicy(Policy):
+    """A trained model as a policy: ``policy(observations) -> {agent: action}``.
 
-    Every vessel runs the same network on its own observation (parameter sharing, as
-    in training). The env must be in the action mode the model was trained in.
+    Every vessel runs the same network on its own observation (parameter sharing, as in
+    training). The env must be in the action mode the model was trained in, with the
+    :data:`MATCHED_ENV_FIELDS` of its training episodes. ``SAVED`` is the class that loads
+    the model.
 
     Args:
         env: a ``usv_formation_v0`` env or a wrapper of one.
-        path: a run directory of ``train/ppo.py`` or a model zip (see :func:`resolve_model_path`),
-            or an already loaded :class:`SavedPPO`.
+        path: a run directory of a ``train/`` recipe or a model zip (see :func:`resolve_model_path`),
+            or an already loaded model of the ``SAVED`` class.
     """
 
-    def __init__(self, env: Any, path: str | Path | SavedPPO) -> None:
+    SAVED: ClassVar[type[SavedModel]] = SavedModel
+
+    def __init__(self, env: Any, path: str | Path | SavedModel) -> None:
         super().__init__(env)
-        self.saved = path if isinstance(path, SavedPPO) else SavedPPO(path)
+        self.saved = path if isinstance(path, SavedModel) else self.SAVED(path)
+        name = f"the {self.saved.ALGORITHM} model at {self.saved.model_path}"
         mode = self.saved.action_mode
         if mode is not None and mode != self.env.action_mode:
             raise ValueError(
-                f"the PPO model at {self.saved.model_path} was trained in action mode {mode!r}, "
+                f"{name} was trained in action mode {mode!r}, "
                 f"the env is in {self.env.action_mode!r}: create the env with action_mode={mode!r}"
             )
         trained = self.saved.env_config or {}
-        for name in MATCHED_ENV_FIELDS:
-            if name in trained and trained[name] != getattr(self.env.config.env, name):
+        for field in MATCHED_ENV_FIELDS:
+            if field in trained and trained[field] != getattr(self.env.config.env, field):
                 raise ValueError(
-                    f"the PPO model at {self.saved.model_path} was trained with EnvConfig.{name}={trained[name]!r}, "
-                    f"the env has {getattr(self.env.config.env, name)!r}: evaluate it with --set env.{name}={trained[name]}"
+                    f"{name} was trained with EnvConfig.{field}={trained[field]!r}, "
+                    f"the env has {getattr(self.env.config.env, field)!r}: evaluate it with --set env.{field}={trained[field]}"
                 )
 
     def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         agents = self._check_observations(observations)
         actions = self.saved.act(np.stack([observations[a] for a in agents]))
         return {a: actions[k] for k, a in enumerate(agents)}
+
+
+class PPOPolicy(ModelPolicy):
+    """A trained PPO model as a policy (:class:`ModelPolicy`), one network shared by every vessel."""
+
+    SAVED: ClassVar[type[SavedModel]] = SavedPPO

@@ -3,8 +3,11 @@
 A recipe is run as ``python -m MODULE *flags --scenario S --seed K --total-timesteps N
 --run-dir DIR --eval-scenarios S --eval-seeds SEEDS --eval-episodes E --no-progress-bar``
 and leaves in ``DIR`` what :mod:`train.ppo` leaves: ``final_model.zip``, ``evaluations.csv``
-(columns :data:`train.ppo.EVAL_COLUMNS`), ``throughput.json``, ``args.json`` and
-``env_config.json``; ``usv-formation evaluate --policy POLICY:DIR`` scores the model. The
+(columns :data:`train.ppo.EVAL_COLUMNS`, agent-steps in the first), ``throughput.json``
+(with ``env_seconds`` and ``env_share``, :func:`train.ppo.train`), ``args.json`` and
+``env_config.json``; ``usv-formation evaluate --policy POLICY:DIR`` scores the model.
+Every recipe counts its budget in agent-steps (vessel decisions), the centralised one too
+(n per step of a fleet), so one ``--total-timesteps`` is the same experience for all. The
 scripted references (:data:`SCRIPTED`) are the policies of ``usv-formation evaluate`` by
 those names, scored beside the learners.
 """
@@ -51,6 +54,25 @@ LEARNERS: dict[str, Learner] = {
             flags=_RESIDUAL_LADDER,
             policy="ppo",
             description="PPO over NSB: a bounded correction added to NSB's command, one shared network",
+        ),
+        Learner(
+            name="sac",
+            module="train.sac",
+            policy="sac",
+            description="SAC from scratch, velocity actions, one actor and one pair of critics shared by every vessel",
+        ),
+        Learner(
+            name="residual_sac",
+            module="train.sac",
+            flags=("--action-mode", "residual"),
+            policy="sac",
+            description="SAC over NSB: a bounded correction added to NSB's command, one shared network",
+        ),
+        Learner(
+            name="ppo_centralized",
+            module="train.ppo_centralized",
+            policy="ppo_centralized",
+            description="centralised PPO from scratch: one network sees the fleet's joint observation and commands every vessel",
         ),
     )
 }

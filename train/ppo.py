@@ -32,9 +32,16 @@ held-out seeds, with NSB's return on the same seeds; it steps the episodes as on
 of the same env core, which gives the env's returns and metrics many times faster than
 ``usv-formation evaluate``'s one-episode-at-a-time loop), ``checkpoints/`` (model and
 VecNormalize statistics), ``throughput.json`` (agent-steps/s of training and of the env
-alone) and, at the end, ``final_model.zip`` + ``final_vecnormalize.pkl``, which
-``usv-formation evaluate --policy ppo:RUN_DIR`` loads. ``--resume`` continues from the
-last checkpoint in the same TensorBoard run and evaluation log.
+alone, and the env's share of the training time: :func:`train`) and, at the end,
+``final_model.zip`` + ``final_vecnormalize.pkl``, which ``usv-formation evaluate --policy
+ppo:RUN_DIR`` loads. ``--resume`` continues from the last checkpoint in the same
+TensorBoard run and evaluation log.
+
+The machinery is shared by the other recipes of ``train/`` (:mod:`train.sac`,
+:mod:`train.ppo_centralized`; docs/learners.md): :class:`RecipeArgs` holds the arguments
+every recipe has and a subclass per algorithm adds its own (:class:`Args` here),
+:func:`parse_args` reads any of them, and :func:`train` runs a :class:`Recipe` (the SB3
+class, how to build a new model, vessel or fleet slots, a replay buffer or not).
 
 Usage::
 
@@ -56,7 +63,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -85,13 +92,20 @@ last step's errors, not the final-window means that ``final_*`` names elsewhere.
 
 
 def option(default: Any, help: str = "") -> Any:
-    """A field of :class:`Args`: its default and its ``--help`` text, kept in the field's metadata."""
+    """A field of an argument class (:class:`RecipeArgs` and its subclasses): its default and its ``--help`` text."""
     return dataclasses.field(default=default, metadata={"help": help})
 
 
 @dataclass
-class Args:
-    """Arguments of the PPO recipe (each is a ``--flag``; ``python -m train.ppo --help``)."""
+class RecipeArgs:
+    """Arguments every recipe of this machinery shares (each is a ``--flag``); a recipe's class adds its algorithm's.
+
+    ``MODE_DEFAULTS`` gives, per field, the value a ``None`` (or ``("auto",)``) takes in each
+    action mode; ``RUN_NAME`` the default ``--run-dir`` under ``runs/``.
+    """
+
+    MODE_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"policy_fields": {"residual": ("fleet",), "velocity": ("all",)}}
+    RUN_NAME: ClassVar[str] = "{scenario}__{action_mode}__seed{seed}"
 
     scenario: str = option("paper2006", "training scenario (a registered name, e.g. paper2006 or a procedural one)")
     curriculum: tuple[str, ...] = option(
@@ -117,29 +131,9 @@ class Args:
         "applied after a sibling recipe's",
     )
     learning_rate: float = option(1e-4)
-    n_steps: int = option(64, "steps per slot per rollout")
-    batch_size: int = option(8192)
-    n_epochs: int = option(4)
     gamma: float = option(
         0.9, "discount: 0.9 (a 1 s horizon) keeps the chaotic consequences of the funnel passage out of the advantages"
     )
-    gae_lambda: float = option(1.0, "1.0: Monte-Carlo advantages, unbiased by a critic that sees only part of the state")
-    clip_range: float = option(0.1)
-    ent_coef: float = option(0.0)
-    vf_coef: float = option(0.5)
-    max_grad_norm: float = option(0.5)
-    target_kl: float | None = option(None)
-    log_std_init: float | None = option(
-        None,
-        "initial log std of the Gaussian policy (default: -1.5 in residual mode, a 0.45 m/s spread, and -0.5 in velocity mode)",
-    )
-    net_arch: tuple[int, ...] = option((64, 64), "hidden layers of the actor and of the critic")
-    use_sde: bool = option(
-        False,
-        "generalised state-dependent exploration (SB3 gSDE): noise that is a function of the state, redrawn every "
-        "--sde-sample-freq steps, instead of white noise every step",
-    )
-    sde_sample_freq: int = option(-1, "steps between redraws of the gSDE noise (-1: once per rollout)")
     policy_fields: tuple[str, ...] = option(
         ("auto",),
         "observation fields the networks see: all, fleet (baselines.ppo_features.FLEET_FIELDS) or field names; "
@@ -175,10 +169,45 @@ class Args:
     verbose: int = option(0)
 
 
-TUPLE_ARGS = ("net_arch", "eval_scenarios", "policy_fields", "set", "curriculum")
-"""The arguments that take several values."""
+@dataclass
+class Args(RecipeArgs):
+    """Arguments of the PPO recipe (each is a ``--flag``; ``python -m train.ppo --help``)."""
+
+    MODE_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {
+        **RecipeArgs.MODE_DEFAULTS,
+        "log_std_init": {"residual": -1.5, "velocity": -0.5},
+    }
+
+    n_steps: int = option(64, "steps per slot per rollout")
+    batch_size: int = option(8192)
+    n_epochs: int = option(4)
+    gae_lambda: float = option(1.0, "1.0: Monte-Carlo advantages, unbiased by a critic that sees only part of the state")
+    clip_range: float = option(0.1)
+    ent_coef: float = option(0.0)
+    vf_coef: float = option(0.5)
+    max_grad_norm: float = option(0.5)
+    target_kl: float | None = option(None)
+    log_std_init: float | None = option(
+        None,
+        "initial log std of the Gaussian policy (default: -1.5 in residual mode, a 0.45 m/s spread, and -0.5 in velocity mode)",
+    )
+    net_arch: tuple[int, ...] = option((64, 64), "hidden layers of the actor and of the critic")
+    use_sde: bool = option(
+        False,
+        "generalised state-dependent exploration (SB3 gSDE): noise that is a function of the state, redrawn every "
+        "--sde-sample-freq steps, instead of white noise every step",
+    )
+    sde_sample_freq: int = option(-1, "steps between redraws of the gSDE noise (-1: once per rollout)")
+
+
 TUPLE_DEFAULTS = {"set": (), "curriculum": ()}
-"""Values of :data:`TUPLE_ARGS` for an ``args.json`` of an earlier version that lacks them (else ``("all",)``)."""
+"""Values of the arguments that take several values for an ``args.json`` of an earlier version that lacks them
+(else ``("all",)``, the ``policy_fields`` of those versions)."""
+
+
+def tuple_fields(args_type: type[RecipeArgs]) -> tuple[str, ...]:
+    """The arguments of ``args_type`` that take several values (typed ``tuple[...]``)."""
+    return tuple(f.name for f in dataclasses.fields(args_type) if str(f.type).startswith("tuple"))
 
 
 # --------------------------------------------------------------------------- arguments
@@ -191,19 +220,24 @@ def _parse_value(kind: str) -> Callable[[str], Any]:
 
 
 def parse_args(
-    argv: Sequence[str] | None = None, defaults: Mapping[str, Any] | None = None, prog: str = "python -m train.ppo"
-) -> Args:
-    """Parse ``--flag value`` pairs into :class:`Args` (names with dashes).
+    argv: Sequence[str] | None = None,
+    defaults: Mapping[str, Any] | None = None,
+    prog: str = "python -m train.ppo",
+    args_type: type[RecipeArgs] = Args,
+) -> Any:
+    """Parse ``--flag value`` pairs into an ``args_type`` (default :class:`Args`; names with dashes).
 
     ``defaults``: values that replace the fields' defaults (a sibling recipe's, e.g.
-    :mod:`train.ppo_scratch`); unknown names raise ValueError.
+    :mod:`train.ppo_scratch`); unknown names raise ValueError. Fields left None (or
+    ``("auto",)``) take the action mode's value of ``args_type.MODE_DEFAULTS``.
     """
+    fields = dataclasses.fields(args_type)
     defaults = dict(defaults or {})
-    unknown = sorted(set(defaults) - {f.name for f in dataclasses.fields(Args)})
+    unknown = sorted(set(defaults) - {f.name for f in fields})
     if unknown:
-        raise ValueError(f"unknown default(s) {unknown}: the names must be fields of train.ppo.Args")
-    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
-    for f in dataclasses.fields(Args):
+        raise ValueError(f"unknown default(s) {unknown}: the names must be fields of {args_type.__module__}.{args_type.__name__}")
+    parser = argparse.ArgumentParser(prog=prog, description=sys.modules[args_type.__module__].__doc__.split("\n\n")[0])
+    for f in fields:
         flag = "--" + f.name.replace("_", "-")
         kind = str(f.type)
         default = defaults.get(f.name, f.default)
@@ -218,23 +252,22 @@ def parse_args(
         else:
             parser.add_argument(flag, type=_parse_value(kind), default=default, help=text)
     ns = parser.parse_args(argv)
-    values = {f.name: getattr(ns, f.name) for f in dataclasses.fields(Args)}
-    for name in TUPLE_ARGS:
+    values = {f.name: getattr(ns, f.name) for f in fields}
+    for name in tuple_fields(args_type):
         values[name] = tuple(values[name])
-    args = Args(**values)
+    args = args_type(**values)
     if args.action_mode not in ("velocity", "residual"):
         parser.error(f"--action-mode={args.action_mode!r} is invalid: must be velocity or residual")
-    if args.log_std_init is None:
-        args.log_std_init = -1.5 if args.action_mode == "residual" else -0.5
-    if args.policy_fields == ("auto",):
-        args.policy_fields = ("fleet",) if args.action_mode == "residual" else ("all",)
+    for name, by_mode in args_type.MODE_DEFAULTS.items():
+        if getattr(args, name) in (None, ("auto",)):
+            setattr(args, name, by_mode[args.action_mode])
     if args.curriculum:
         try:
             args.scenario = curriculum_stages(args)[-1][0]
         except ValueError as error:
             parser.error(str(error))
     if args.run_dir is None:
-        args.run_dir = f"runs/{args.scenario}__{args.action_mode}__seed{args.seed}"
+        args.run_dir = "runs/" + args_type.RUN_NAME.format(scenario=args.scenario, action_mode=args.action_mode, seed=args.seed)
     return args
 
 
@@ -253,7 +286,7 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def curriculum_stages(args: Args) -> list[tuple[str, int]]:
+def curriculum_stages(args: RecipeArgs) -> list[tuple[str, int]]:
     """The training stages as (scenario, agent-step count at which the stage ends), in order.
 
     Without ``--curriculum``: one stage, ``--scenario`` up to ``--total-timesteps``. A stage
@@ -286,7 +319,7 @@ def curriculum_stages(args: Args) -> list[tuple[str, int]]:
 
 
 # --------------------------------------------------------------------------- environments
-def scenario_overrides(args: Args, evaluation: bool = False) -> dict[str, Any]:
+def scenario_overrides(args: RecipeArgs, evaluation: bool = False) -> dict[str, Any]:
     max_time = args.eval_max_time if evaluation else args.max_time
     return {} if max_time is None else {"max_time": max_time}
 
@@ -299,12 +332,12 @@ def scenario_config(scenario: str, overrides: dict[str, Any], settings: Sequence
     return apply_overrides(usv.make_config(scenario, **overrides), list(settings))
 
 
-def training_config(args: Args):
+def training_config(args: RecipeArgs):
     """The config of the training episodes: ``--scenario`` with ``--max-time`` and ``--set``."""
     return scenario_config(args.scenario, scenario_overrides(args), args.set)
 
 
-def make_training_env(args: Args, heldout: set[int], seed_offset: int = 0):
+def make_training_env(args: RecipeArgs, heldout: set[int], seed_offset: int = 0):
     """The SB3 VecEnv of the training scenario: ``num_envs * n_vessels`` slots of the batched env.
 
     Episode seeds never come from ``heldout`` (the evaluation seeds).
@@ -320,14 +353,23 @@ def make_training_env(args: Args, heldout: set[int], seed_offset: int = 0):
     )
 
 
-def wrap_training_env(args: Args, scenario: str, heldout: set[int], seed_offset: int, normalization: Any):
+def wrap_training_env(
+    args: RecipeArgs,
+    scenario: str,
+    heldout: set[int],
+    seed_offset: int,
+    normalization: Any,
+    fleet_slots: Callable[[Any, int], Any] | None = None,
+):
     """(the wrapped training VecEnv of ``scenario``, the raw one below the wrappers).
 
     The wrappers, innermost first: VecMonitor (the logged returns are the team reward's), the
-    training-only shaping and per-vessel distance term, the action repeat, VecNormalize.
-    ``normalization``: None (new statistics, if ``--norm-obs``/``--norm-reward``), the path
-    of saved statistics (a resumed run), or the VecNormalize of the previous curriculum
-    stage, whose statistics carry over.
+    training-only shaping and per-vessel distance term, ``fleet_slots`` (if given:
+    ``fleet_slots(venv, n_vessels)`` regroups the vessel slots, e.g. one slot per fleet),
+    the action repeat, VecNormalize, and outermost an :class:`EnvTimer` (the time spent
+    stepping all of them, :mod:`train.env_timer`). ``normalization``: None (new statistics, if
+    ``--norm-obs``/``--norm-reward``), the path of saved statistics (a resumed run), or the
+    VecNormalize of the previous curriculum stage, whose statistics carry over.
     """
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
@@ -339,6 +381,8 @@ def wrap_training_env(args: Args, scenario: str, heldout: set[int], seed_offset:
         layout = raw.batch.observation_layout
         step_gamma = args.gamma ** (1.0 / args.action_repeat)  # the discount of one guidance step
         venv = SlotProgressShaping(venv, layout, args.shaping, step_gamma, distance_weight=args.vessel_distance)
+    if fleet_slots is not None:
+        venv = fleet_slots(venv, raw.n_vessels)
     if args.action_repeat > 1:
         from train.shaping import ActionRepeat
 
@@ -354,7 +398,9 @@ def wrap_training_env(args: Args, scenario: str, heldout: set[int], seed_offset:
         venv.obs_rms, venv.ret_rms = statistics.obs_rms.copy(), statistics.ret_rms.copy()
     elif args.norm_obs or args.norm_reward:
         venv = VecNormalize(venv, norm_obs=args.norm_obs, norm_reward=args.norm_reward, gamma=args.gamma, clip_obs=10.0)
-    return venv, raw
+    from train.env_timer import EnvTimer
+
+    return EnvTimer(venv), raw
 
 
 def measure_env_throughput(venv, seconds: float = 3.0) -> dict[str, float]:
@@ -447,7 +493,21 @@ def append_evaluations(path: Path, rows: list[dict[str, Any]]) -> None:
         writer.writerows(rows)
 
 
-def make_callbacks(args: Args, run_dir: Path, seeds: list[int], start_wall: float, wall_offset: float):
+def make_callbacks(
+    args: RecipeArgs,
+    run_dir: Path,
+    seeds: list[int],
+    start_wall: float,
+    wall_offset: float,
+    agents_per_slot: int = 1,
+    replay_buffer: bool = False,
+):
+    """(the callbacks of a training run, its :class:`PeriodicEvaluation`): checkpoints and held-out evaluations.
+
+    ``agents_per_slot``: agent-steps per SB3 timestep (1 for vessel slots, n for one slot
+    per fleet): evaluations, checkpoints and their names count agent-steps.
+    ``replay_buffer``: checkpoints keep the model's replay buffer (only the newest one).
+    """
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 
     overrides = scenario_overrides(args, evaluation=True)
@@ -455,22 +515,32 @@ def make_callbacks(args: Args, run_dir: Path, seeds: list[int], start_wall: floa
     nsb_cache: dict[str, dict[str, float]] = {}
 
     class PeriodicEvaluation(BaseCallback):
-        """Evaluates the deterministic policy on the held-out seeds every ``eval_freq`` agent-steps."""
+        """Evaluates the deterministic policy on the held-out seeds every ``eval_freq`` agent-steps.
+
+        ``seconds``: the wall time spent evaluating, s.
+        """
 
         def __init__(self) -> None:
             super().__init__()
             self.last_eval = -1
+            self.seconds = 0.0
+
+        @property
+        def agent_steps(self) -> int:
+            return self.num_timesteps * agents_per_slot
 
         def _act(self, obs: np.ndarray) -> np.ndarray:
-            venv = self.model.get_env()
-            flat = obs.reshape(-1, obs.shape[-1]).astype(np.float32)
-            if hasattr(venv, "normalize_obs") and args.norm_obs:
-                flat = venv.normalize_obs(flat).astype(np.float32)
+            # (B, n, D) as the model's slots: (B * n, D) per vessel, or (B, n * D) per fleet in agent order
+            flat = obs.reshape(-1, self.model.observation_space.shape[0]).astype(np.float32)
+            normalizer = self.model.get_vec_normalize_env()
+            if normalizer is not None and args.norm_obs:
+                flat = normalizer.normalize_obs(flat).astype(np.float32)
             actions, _ = self.model.predict(flat, deterministic=True)
             return np.clip(actions, -1.0, 1.0).reshape(*obs.shape[:-1], -1)
 
         def evaluate(self) -> None:
-            self.last_eval = self.num_timesteps
+            start = time.perf_counter()
+            self.last_eval = self.agent_steps
             rows = []
             for scenario in args.eval_scenarios:
                 if scenario not in nsb_cache:
@@ -482,7 +552,7 @@ def make_callbacks(args: Args, run_dir: Path, seeds: list[int], start_wall: floa
                 self.logger.record(f"eval/{scenario}/return_minus_nsb", stats["mean_return"] - nsb["mean_return"])
                 rows.append(
                     {
-                        "timesteps": self.num_timesteps,
+                        "timesteps": self.agent_steps,
                         "wall_time_s": round(wall_offset + time.perf_counter() - start_wall, 1),
                         "scenario": scenario,
                         **stats,
@@ -491,46 +561,64 @@ def make_callbacks(args: Args, run_dir: Path, seeds: list[int], start_wall: floa
                     }
                 )
                 print(
-                    f"[eval] {self.num_timesteps:>10} agent-steps {scenario}: return {stats['mean_return']:.2f} "
+                    f"[eval] {self.agent_steps:>10} agent-steps {scenario}: return {stats['mean_return']:.2f} "
                     f"(NSB {nsb['mean_return']:.2f}), collisions {stats['mean_collisions']:.2f}",
                     file=sys.stderr,
                     flush=True,
                 )
             self.logger.dump(self.num_timesteps)
             append_evaluations(eval_csv, rows)
+            self.seconds += time.perf_counter() - start
 
         def _on_training_start(self) -> None:
             if self.num_timesteps == 0 or not eval_csv.exists():
                 self.evaluate()
             else:  # a resumed run: the next evaluation is eval_freq after the checkpoint
-                self.last_eval = self.num_timesteps
+                self.last_eval = self.agent_steps
 
         def _on_step(self) -> bool:
-            if args.eval_freq > 0 and self.num_timesteps - max(self.last_eval, 0) >= args.eval_freq:
+            if args.eval_freq > 0 and self.agent_steps - max(self.last_eval, 0) >= args.eval_freq:
                 self.evaluate()
             return True
 
         def _on_training_end(self) -> None:
-            if self.last_eval != self.num_timesteps:
+            if self.last_eval != self.agent_steps:
                 self.evaluate()
 
-    slots = args.num_envs * _n_vessels(args)
-    checkpoints = CheckpointCallback(
-        save_freq=max(args.checkpoint_freq // slots, 1),
+    class Checkpoints(CheckpointCallback):
+        """SB3's checkpoints, named by agent-steps; of the replay buffers (large) only the newest is kept."""
+
+        def _checkpoint_path(self, checkpoint_type: str = "", extension: str = "") -> str:
+            steps = self.num_timesteps * agents_per_slot
+            return os.path.join(self.save_path, f"{self.name_prefix}_{checkpoint_type}{steps}_steps.{extension}")
+
+        def _on_step(self) -> bool:
+            super()._on_step()
+            if self.save_replay_buffer and self.n_calls % self.save_freq == 0:
+                newest = Path(self._checkpoint_path("replay_buffer_", extension="pkl"))
+                for older in newest.parent.glob("ckpt_replay_buffer_*_steps.pkl"):
+                    if older != newest:
+                        older.unlink()
+            return True
+
+    per_call = args.num_envs * _n_vessels(args)  # agent-steps per step of the VecEnv, whatever its slots
+    checkpoints = Checkpoints(
+        save_freq=max(args.checkpoint_freq // per_call, 1),
         save_path=str(run_dir / "checkpoints"),
         name_prefix="ckpt",
+        save_replay_buffer=replay_buffer,
         save_vecnormalize=True,
     )
     evaluation = PeriodicEvaluation()
     return CallbackList([checkpoints, evaluation]), evaluation
 
 
-def _n_vessels(args: Args) -> int:
+def _n_vessels(args: RecipeArgs) -> int:
     return training_config(args).n_vessels
 
 
 def last_checkpoint(run_dir: Path) -> tuple[Path, Path | None, int] | None:
-    """The newest ``ckpt_<steps>_steps.zip`` of the run, its VecNormalize file and its step count."""
+    """The newest ``ckpt_<steps>_steps.zip`` of the run, its VecNormalize file and its agent-step count."""
     found = []
     for path in (run_dir / "checkpoints").glob("ckpt_*_steps.zip"):
         match = re.fullmatch(r"ckpt_(\d+)_steps", path.stem)
@@ -547,16 +635,16 @@ RESUME_OVERRIDES = ("total_timesteps", "progress_bar", "verbose", "eval_freq", "
 """Arguments a resumed run takes from its command line; all others come from the run's args.json."""
 
 
-def resumed_args(args: Args, run_dir: Path) -> Args:
-    """The stored arguments of the run in ``run_dir`` with :data:`RESUME_OVERRIDES` from ``args``."""
+def resumed_args(args: RecipeArgs, run_dir: Path) -> Any:
+    """The stored arguments of the run in ``run_dir`` (of ``args``' class) with :data:`RESUME_OVERRIDES` from ``args``."""
     stored = json.loads((run_dir / "args.json").read_text())
-    for name in TUPLE_ARGS:
+    for name in tuple_fields(type(args)):
         stored[name] = tuple(stored.get(name, TUPLE_DEFAULTS.get(name, ("all",))))
     stored.update({name: getattr(args, name) for name in RESUME_OVERRIDES})
-    return Args(**stored)
+    return type(args)(**stored)
 
 
-def write_run_files(args: Args, run_dir: Path) -> None:
+def write_run_files(args: RecipeArgs, run_dir: Path) -> None:
     """``args.json`` (the arguments) and ``env_config.json`` (the training episodes' ``EnvConfig``) of a run."""
     from baselines.ppo import ENV_CONFIG_FILE
 
@@ -573,13 +661,45 @@ def _wall_time_at(eval_csv: Path, steps: int) -> float:
     return max(times, default=0.0)
 
 
-# --------------------------------------------------------------------------- main
+# --------------------------------------------------------------------------- the training loop
+@dataclass(frozen=True, kw_only=True)
+class Recipe:
+    """What a recipe trains with this module's machinery (run directory, evaluations, checkpoints, resume).
+
+    Attributes:
+        algorithm: the stable-baselines3 class that loads the model, e.g. ``"PPO"``; also the
+            TensorBoard run's name (``tb/PPO_1``).
+        build_model: ``build_model(args, venv)``, a new model on ``venv``, seeded by ``args.seed``.
+        fleet_slots: None (one slot per (episode, vessel)) or ``fleet_slots(venv, n_vessels)``,
+            the VecEnv of one slot per fleet (:func:`wrap_training_env`); SB3 then counts fleet
+            steps, and the run counts ``n_vessels`` agent-steps for each.
+        replay_buffer: the model has a replay buffer (off-policy): checkpoints keep it and a
+            resumed run reloads it.
+    """
+
+    algorithm: str
+    build_model: Callable[[Any, Any], Any]
+    fleet_slots: Callable[[Any, int], Any] | None = None
+    replay_buffer: bool = False
+
+
 def main(argv: Sequence[str] | None = None, defaults: Mapping[str, Any] | None = None, prog: str = "python -m train.ppo") -> int:
-    """Train (see the module docstring); ``defaults`` and ``prog`` as :func:`parse_args`."""
-    args = parse_args(argv, defaults, prog)
+    """Train PPO (see the module docstring); ``defaults`` and ``prog`` as :func:`parse_args`."""
+    return train(parse_args(argv, defaults, prog), PPO_RECIPE)
+
+
+def train(args: RecipeArgs, recipe: Recipe) -> int:
+    """Train ``recipe`` with ``args`` into ``args.run_dir`` (or resume it there); see the module docstring.
+
+    ``throughput.json`` gets, besides the agent-steps/s of training and of the env alone
+    (measured before training), ``env_seconds`` (the wall time spent inside the training
+    VecEnv's step and reset during ``learn``, :mod:`train.env_timer`), ``eval_seconds``
+    (the periodic evaluations) and ``env_share`` = env_seconds / (training wall time -
+    eval_seconds), the env's share of the time that is neither evaluation nor the env
+    measurement (checkpoints included), all of this invocation (a resumed run: its own part).
+    """
+    import stable_baselines3
     import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
 
     torch.set_num_threads(args.torch_threads)
     run_dir = Path(args.run_dir)
@@ -597,55 +717,78 @@ def main(argv: Sequence[str] | None = None, defaults: Mapping[str, Any] | None =
     run_dir.mkdir(parents=True, exist_ok=True)
     state_path = run_dir / "throughput.json"
     write_run_files(args, run_dir)
+    per_slot = _n_vessels(args) if recipe.fleet_slots is not None else 1
 
     stages = curriculum_stages(args)
     start_steps = 0 if resume is None else resume[2]
     todo = [(name, end) for name, end in stages if end > start_steps] or stages[-1:]
-    venv, raw = wrap_training_env(
-        args, todo[0][0], set(seeds), start_steps, None if resume is None or resume[1] is None else str(resume[1])
-    )
+    normalization = None if resume is None or resume[1] is None else str(resume[1])
+    venv, raw = wrap_training_env(args, todo[0][0], set(seeds), start_steps, normalization, recipe.fleet_slots)
     env_throughput = measure_env_throughput(raw, args.throughput_seconds)
     if resume is not None:
-        model = PPO.load(str(resume[0]), env=venv, device="cpu", tensorboard_log=str(run_dir / "tb"))
-        print(f"resuming {run_dir} from {resume[0].name} ({model.num_timesteps} agent-steps)", file=sys.stderr)
+        model = getattr(stable_baselines3, recipe.algorithm).load(
+            str(resume[0]), env=venv, device="cpu", tensorboard_log=str(run_dir / "tb")
+        )
+        buffer = resume[0].with_name(f"ckpt_replay_buffer_{resume[2]}_steps.pkl")
+        if recipe.replay_buffer and buffer.is_file():
+            model.load_replay_buffer(str(buffer))
+        elif recipe.replay_buffer:
+            print(f"--resume: no replay buffer {buffer.name}; the resumed run starts with an empty one", file=sys.stderr)
+        print(f"resuming {run_dir} from {resume[0].name} ({start_steps} agent-steps)", file=sys.stderr)
     else:
-        model = build_model(args, venv)
+        model = recipe.build_model(args, venv)
 
-    callbacks, _ = make_callbacks(args, run_dir, eval_seeds, time.perf_counter(), wall_offset)
+    callbacks, evaluation = make_callbacks(
+        args, run_dir, eval_seeds, time.perf_counter(), wall_offset, per_slot, recipe.replay_buffer
+    )
+    env_seconds = 0.0
     start = time.perf_counter()
     for position, (scenario, stage_end) in enumerate(todo):
         if position > 0:  # the next stage: its episodes, the normalisation statistics carried over
             previous = venv
-            venv, _ = wrap_training_env(args, scenario, set(seeds), model.num_timesteps, previous)
+            env_seconds += previous.seconds
+            venv, _ = wrap_training_env(
+                args, scenario, set(seeds), model.num_timesteps * per_slot, model.get_vec_normalize_env(), recipe.fleet_slots
+            )
             previous.close()
             model.set_env(venv)
         if len(stages) > 1:
-            print(f"[curriculum] {scenario} up to {stage_end} agent-steps (from {model.num_timesteps})", file=sys.stderr)
-        remaining = stage_end - model.num_timesteps
+            print(
+                f"[curriculum] {scenario} up to {stage_end} agent-steps (from {model.num_timesteps * per_slot})", file=sys.stderr
+            )
+        remaining = stage_end - model.num_timesteps * per_slot
         if remaining > 0:
             model.learn(
-                total_timesteps=remaining,
+                total_timesteps=-(-remaining // per_slot),
                 callback=callbacks,
                 progress_bar=args.progress_bar,
                 reset_num_timesteps=resume is None and position == 0,
-                tb_log_name="PPO",
+                tb_log_name=recipe.algorithm,
             )
     elapsed = time.perf_counter() - start
+    env_seconds += venv.seconds
     model.save(str(run_dir / "final_model.zip"))
-    if isinstance(venv, VecNormalize):
-        venv.save(str(run_dir / "final_vecnormalize.pkl"))
-    trained = model.num_timesteps - start_steps
+    normalizer = model.get_vec_normalize_env()
+    if normalizer is not None:
+        normalizer.save(str(run_dir / "final_vecnormalize.pkl"))
+    agent_steps = model.num_timesteps * per_slot
+    trained = agent_steps - start_steps
+    learning = elapsed - evaluation.seconds
     summary = {
         "env": env_throughput,
         "training_agent_steps_per_s": trained / elapsed if elapsed > 0 else None,
-        "num_timesteps": int(model.num_timesteps),
+        "num_timesteps": int(agent_steps),
         "wall_time_s": wall_offset + elapsed,
         "slots": venv.num_envs,
+        "env_seconds": env_seconds,
+        "eval_seconds": evaluation.seconds,
+        "env_share": env_seconds / learning if learning > 0 else None,
     }
     state_path.write_text(json.dumps(summary, indent=2) + "\n")
     print(
         f"trained {trained} agent-steps in {elapsed:.0f} s ({summary['training_agent_steps_per_s'] or 0:.0f} agent-steps/s with "
-        f"evaluation; env alone {env_throughput['agent_steps_per_s']:.0f}); model in {run_dir / 'final_model.zip'}",
+        f"evaluation; env alone {env_throughput['agent_steps_per_s']:.0f}; {100 * (summary['env_share'] or 0):.0f} % of the "
+        f"time outside evaluations in the env); model in {run_dir / 'final_model.zip'}",
         file=sys.stderr,
     )
     venv.close()
@@ -658,20 +801,24 @@ def policy_kwargs(args: Args) -> dict[str, Any]:
         "net_arch": {"pi": list(args.net_arch), "vf": list(args.net_arch)},
         "log_std_init": args.log_std_init,
     }
+    return kwargs | field_selection(args)
+
+
+def field_selection(args: RecipeArgs) -> dict[str, Any]:
+    """The ``policy_kwargs`` that show the networks only ``--policy-fields`` (none for ``all``)."""
     fields = tuple(args.policy_fields)
     if fields == ("auto",):
         fields = ("fleet",) if args.action_mode == "residual" else ("all",)
-    if fields != ("all",):
-        from baselines.ppo_features import FLEET_FIELDS, FieldSelector
-        from usv_formation_env.observation import observation_layout
+    if fields == ("all",):
+        return {}
+    from baselines.ppo_features import FLEET_FIELDS, FieldSelector
+    from usv_formation_env.observation import observation_layout
 
-        names = FLEET_FIELDS if fields == ("fleet",) else fields
-        config = training_config(args)
-        layout = observation_layout(config.env, include_nsb=args.action_mode == "residual")
-        names = tuple(n for n in names if n in layout.names or not n.startswith("nsb_"))  # nsb_* only in residual mode
-        kwargs["features_extractor_class"] = FieldSelector
-        kwargs["features_extractor_kwargs"] = {"indices": [layout.index(n) for n in names]}
-    return kwargs
+    names = FLEET_FIELDS if fields == ("fleet",) else fields
+    config = training_config(args)
+    layout = observation_layout(config.env, include_nsb=args.action_mode == "residual")
+    names = tuple(n for n in names if n in layout.names or not n.startswith("nsb_"))  # nsb_* only in residual mode
+    return {"features_extractor_class": FieldSelector, "features_extractor_kwargs": {"indices": [layout.index(n) for n in names]}}
 
 
 def build_model(args: Args, venv: Any) -> Any:
@@ -715,6 +862,10 @@ def zero_residual_init(model: Any) -> None:
     with torch.no_grad():
         model.policy.action_net.weight.zero_()
         model.policy.action_net.bias.zero_()
+
+
+PPO_RECIPE = Recipe(algorithm="PPO", build_model=build_model)
+"""PPO with parameter sharing: one network for every vessel slot."""
 
 
 if __name__ == "__main__":

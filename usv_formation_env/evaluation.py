@@ -55,9 +55,12 @@ Policies
 --------
 Resolved by name through a registry: ``nsb`` (:class:`baselines.NSBPolicy`),
 ``motor_schema`` (:class:`baselines.MotorSchemaPolicy`), ``random``
-(:class:`baselines.RandomPolicy`, reseeded from each episode seed) and the prefix
-``ppo:PATH`` for stable-baselines3 models, a placeholder that fails with a clear error
-until a loader is registered. A loader registers with::
+(:class:`baselines.RandomPolicy`, reseeded from each episode seed) and the prefixes
+for the stable-baselines3 models of the ``train/`` recipes: ``ppo:PATH``
+(:class:`baselines.ppo.PPOPolicy`), ``sac:PATH`` (:class:`baselines.sac.SACPolicy`) and
+``ppo_centralized:PATH`` (:class:`baselines.centralized.CentralizedPPOPolicy`, the fleet's
+joint observation), each failing with a clear error where torch is missing. A loader
+registers with::
 
     from usv_formation_env.evaluation import register_policy
 
@@ -217,24 +220,47 @@ def _register_builtin_policies() -> None:
 
         return EpisodeSeededRandomPolicy(make_env("velocity"))
 
-    def ppo(make_env: EnvMaker, path: str | None) -> Any:
-        if not path:
-            raise ConfigError("policy 'ppo' needs a model: ppo:PATH, a run directory of train/ppo.py or a model .zip")
-        try:
-            from baselines.ppo import PPOPolicy, SavedPPO
+    def saved_model(kind: str, module: str, saved_class: str, policy_class: str, recipe: str) -> PolicyFactory:
+        """The factory of policy ``KIND:PATH``: ``module.policy_class`` running the ``module.saved_class`` at PATH."""
 
-            saved = SavedPPO(path)  # imports torch and stable-baselines3
-        except ImportError as exc:
-            raise PolicyUnavailableError(f"policy 'ppo:{path}' is not available: {exc}") from exc
-        except FileNotFoundError as exc:
-            raise ConfigError(str(exc)) from exc
-        # the model's own action mode and saved normalisation; it acts deterministically
-        return PPOPolicy(make_env(saved.action_mode or "velocity"), saved)
+        def load(make_env: EnvMaker, path: str | None) -> Any:
+            if not path:
+                raise ConfigError(f"policy {kind!r} needs a model: {kind}:PATH, a run directory of {recipe} or a model .zip")
+            import importlib
+
+            try:
+                loader = importlib.import_module(module)
+                saved = getattr(loader, saved_class)(path)  # imports torch and stable-baselines3
+            except ImportError as exc:
+                raise PolicyUnavailableError(f"policy '{kind}:{path}' is not available: {exc}") from exc
+            except FileNotFoundError as exc:
+                raise ConfigError(str(exc)) from exc
+            # the model's own action mode and saved normalisation; it acts deterministically
+            return getattr(loader, policy_class)(make_env(saved.action_mode or "velocity"), saved)
+
+        return load
 
     register_policy("nsb", nsb, help="the paper's NSB guidance (baselines.NSBPolicy)")
     register_policy("motor_schema", motor_schema, help="Arkin's motor schemas over NSB's tasks (baselines.MotorSchemaPolicy)")
     register_policy("random", random, help="uniform random velocity actions, seeded per episode (baselines.RandomPolicy)")
-    register_policy("ppo", ppo, prefix=True, help="a stable-baselines3 PPO model of train/ppo.py: ppo:RUN_DIR or ppo:MODEL.zip")
+    register_policy(
+        "ppo",
+        saved_model("ppo", "baselines.ppo", "SavedPPO", "PPOPolicy", "train/ppo.py"),
+        prefix=True,
+        help="a stable-baselines3 PPO model of train/ppo.py: ppo:RUN_DIR or ppo:MODEL.zip",
+    )
+    register_policy(
+        "sac",
+        saved_model("sac", "baselines.sac", "SavedSAC", "SACPolicy", "train/sac.py"),
+        prefix=True,
+        help="a stable-baselines3 SAC model of train/sac.py: sac:RUN_DIR or sac:MODEL.zip",
+    )
+    register_policy(
+        "ppo_centralized",
+        saved_model("ppo_centralized", "baselines.centralized", "SavedPPO", "CentralizedPPOPolicy", "train/ppo_centralized.py"),
+        prefix=True,
+        help="a centralised PPO model of train/ppo_centralized.py (the fleet's joint observation): ppo_centralized:RUN_DIR",
+    )
 
 
 _register_builtin_policies()

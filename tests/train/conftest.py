@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import pytest
@@ -12,11 +13,7 @@ pytest.importorskip("stable_baselines3")
 
 REPO = Path(__file__).resolve().parents[2]
 
-TINY = [
-    "--num-envs", "1",
-    "--n-steps", "32",
-    "--batch-size", "128",
-    "--n-epochs", "1",
+TINY_EPISODES = [
     "--max-time", "3",
     "--eval-max-time", "3",
     "--eval-episodes", "1",
@@ -24,12 +21,29 @@ TINY = [
     "--throughput-seconds", "0.2",
     "--no-progress-bar",
 ]  # fmt: skip
+"""The episodes of every tiny run: 30 steps long, one evaluation episode."""
+
+TINY = ["--num-envs", "1", "--n-steps", "32", "--batch-size", "128", "--n-epochs", "1", *TINY_EPISODES]
 """A budget of seconds: one episode, 30 steps long, 8 slots, a 256-sample rollout."""
 
+SAC_TINY = [
+    "--num-envs", "1", "--batch-size", "64", "--buffer-size", "2000", "--learning-starts", "64", "--gradient-steps", "2",
+    *TINY_EPISODES,
+]  # fmt: skip
+"""The SAC recipe's budget of seconds: the same episodes, a buffer of 2,000 transitions, updates after 64."""
 
-def train(run_dir: Path, *extra: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
-    """Run ``python -m train.ppo`` with the tiny budget; fail the test with its output if it fails."""
-    cmd = [sys.executable, "-m", "train.ppo", *TINY, "--run-dir", str(run_dir), *extra]
+BUDGETS = {"train.sac": SAC_TINY}
+"""The tiny budget of each recipe module whose arguments differ from :data:`TINY`'s."""
+
+
+def train(
+    run_dir: Path, *extra: str, timeout: float = 120.0, module: str = "train.ppo", flags: Sequence[str] = ()
+) -> subprocess.CompletedProcess:
+    """Run ``python -m MODULE *flags BUDGET --run-dir RUN_DIR *extra`` with the module's tiny budget (default ``train.ppo``).
+
+    ``flags`` (a learner's) come before the budget, ``extra`` after it. The test fails with the output if the run fails.
+    """
+    cmd = [sys.executable, "-m", module, *flags, *BUDGETS.get(module, TINY), "--run-dir", str(run_dir), *extra]
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=timeout)
     assert proc.returncode == 0, f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
     return proc

@@ -1,27 +1,83 @@
-"""The learner registry: every entry names a recipe that exists and flags that recipe accepts."""
+"""The learner registry: every entry names a recipe that accepts its flags, trains, resumes and is scored by evaluate."""
 
 from __future__ import annotations
 
 import importlib
+import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
 from train.learners import LEARNERS, get_learner
+from usv_formation_env.evaluation import evaluate, policy_names
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _parse(name: str, *extra: str):
+    learner = LEARNERS[name]
+    recipe = importlib.import_module(learner.module)
+    if hasattr(recipe, "parse_args"):
+        return recipe.parse_args([*learner.flags, *extra])
+    # a sibling recipe of train.ppo: its main parses train.ppo's arguments with its own defaults
+    from train import ppo
+
+    return ppo.parse_args([*learner.flags, *extra], getattr(recipe, "SCRATCH_DEFAULTS", None))
 
 
 @pytest.mark.parametrize("name", sorted(LEARNERS))
 def test_every_learner_runs_a_recipe_that_accepts_its_flags(name):
     learner = LEARNERS[name]
-    recipe = importlib.import_module(learner.module)
-    if hasattr(recipe, "parse_args"):
-        recipe.parse_args([*learner.flags, "--scenario", "open_water"])
-    else:  # a sibling recipe of train.ppo: its main parses train.ppo's arguments with its own defaults
-        from train import ppo
+    assert _parse(name, "--scenario", "open_water").scenario == "open_water"
+    assert learner.name == name and learner.description
+    assert f"{learner.policy}:ARG" in policy_names(), f"evaluate has no policy kind {learner.policy!r} for {name}"
 
-        ppo.parse_args([*learner.flags, "--scenario", "open_water"], getattr(recipe, "SCRATCH_DEFAULTS", None))
-    assert learner.name == name and learner.policy and learner.description
+
+def test_the_issue_names_its_learners():
+    assert {"ppo", "sac", "residual_ppo", "residual_sac", "ppo_centralized"} <= set(LEARNERS)
+    assert _parse("residual_sac").action_mode == "residual" and _parse("sac").action_mode == "velocity"
 
 
 def test_an_unknown_learner_is_refused_listing_the_known_ones():
     with pytest.raises(ValueError, match="unknown learner 'dqn'; known: ppo"):
         get_learner("dqn")
+
+
+def _settings(run_dir: Path) -> list[str]:
+    return list(json.loads((run_dir / "args.json").read_text())["set"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(LEARNERS))
+def test_every_learner_trains_resumes_and_is_scored_deterministically_by_evaluate(name, tmp_path, run_training):
+    learner = LEARNERS[name]
+    run_dir = tmp_path / name
+    common = ("--total-timesteps", "256", "--checkpoint-freq", "256", "--eval-freq", "0")
+    run_training(run_dir, *common, module=learner.module, flags=learner.flags)
+    assert (run_dir / "checkpoints" / "ckpt_256_steps.zip").is_file(), sorted(p.name for p in (run_dir / "checkpoints").iterdir())
+    proc = run_training(run_dir, *common[:1], "512", *common[2:], "--resume", module=learner.module, flags=learner.flags)
+    assert "resuming" in proc.stderr and "ckpt_256_steps" in proc.stderr
+
+    throughput = json.loads((run_dir / "throughput.json").read_text())
+    assert throughput["num_timesteps"] >= 512, "every recipe counts agent-steps"
+    assert throughput["env_seconds"] > 0 and 0 < throughput["env_share"] <= 1, throughput
+    assert throughput["eval_seconds"] > 0
+
+    spec = f"{learner.policy}:{run_dir}"
+    out = tmp_path / "evaluation.json"
+    cmd = [sys.executable, "-m", "usv_formation_env.cli", "evaluate", "--policy", spec, "--episodes", "1",
+           "--seed", "900000", "--max-time", "3", "--json", str(out)]  # fmt: skip
+    for setting in _settings(run_dir):
+        cmd += ["--set", setting]
+    cli = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert cli.returncode == 0, cli.stderr[-3000:]
+    scored = json.loads(out.read_text())["policies"][spec]["return"]["mean"]
+
+    first, second = (
+        evaluate([spec], ["paper2006"], [900000, 900001], max_time=3.0, overrides=_settings(run_dir)).episodes["paper2006"][spec]
+        for _ in range(2)
+    )
+    assert first == second, "a loaded model is evaluated deterministically"
+    assert first[0]["return"] == scored, "the CLI and the library score the same episode"
