@@ -723,8 +723,10 @@ def train(args: RecipeArgs, recipe: Recipe) -> int:
     start_steps = 0 if resume is None else resume[2]
     todo = [(name, end) for name, end in stages if end > start_steps] or stages[-1:]
     normalization = None if resume is None or resume[1] is None else str(resume[1])
-    venv, raw = wrap_training_env(args, todo[0][0], set(seeds), start_steps, normalization, recipe.fleet_slots)
-    env_throughput = measure_env_throughput(raw, args.throughput_seconds)
+    venv, _ = wrap_training_env(args, todo[0][0], set(seeds), start_steps, normalization, recipe.fleet_slots)
+    # timed on an env of its own: the episodes it steps depend on the wall time, the training episodes must not
+    timed = make_training_env(dataclasses.replace(args, scenario=todo[0][0]), set(seeds), start_steps)
+    env_throughput = measure_env_throughput(timed, args.throughput_seconds)
     if resume is not None:
         model = getattr(stable_baselines3, recipe.algorithm).load(
             str(resume[0]), env=venv, device="cpu", tensorboard_log=str(run_dir / "tb")

@@ -29,7 +29,7 @@ Action modes:
   full-scale corrections of NSB.
 
 A checkpoint keeps the replay buffer beside the model (only the newest buffer is kept: at
-the default capacity it is about 100 MB), so ``--resume`` continues with the buffer
+the default capacity it is about 80 MB), so ``--resume`` continues with the buffer
 the run had; ``usv-formation evaluate --policy sac:RUN_DIR`` loads the model.
 
 Usage::

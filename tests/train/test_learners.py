@@ -81,3 +81,36 @@ def test_every_learner_trains_resumes_and_is_scored_deterministically_by_evaluat
     )
     assert first == second, "a loaded model is evaluated deterministically"
     assert first[0]["return"] == scored, "the CLI and the library score the same episode"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["sac", "ppo_centralized"])
+def test_a_retrained_run_reproduces_its_model_and_evaluations(name, tmp_path, run_training):
+    """Same seed, same machine, one torch thread: the same weights and the same held-out evaluations, exactly."""
+    import csv
+
+    import torch
+
+    learner = LEARNERS[name]
+    runs = [tmp_path / "first", tmp_path / "second"]
+    for run_dir in runs:
+        run_training(run_dir, "--total-timesteps", "256", "--eval-freq", "128", module=learner.module, flags=learner.flags)
+    rows = []
+    for run_dir in runs:
+        with open(run_dir / "evaluations.csv", newline="") as f:
+            rows.append([{k: v for k, v in r.items() if k != "wall_time_s"} for r in csv.DictReader(f)])
+    assert rows[0] == rows[1] and len(rows[0]) == 3
+    weights = [_policy_weights(run_dir) for run_dir in runs]
+    assert weights[0].keys() == weights[1].keys()
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+
+
+def _policy_weights(run_dir: Path) -> dict:
+    """The policy's state dict of the run's final model (read from the SB3 zip, no env needed)."""
+    import io
+    import zipfile
+
+    import torch
+
+    with zipfile.ZipFile(run_dir / "final_model.zip") as archive:
+        return torch.load(io.BytesIO(archive.read("policy.pth")), map_location="cpu")
