@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 import usv_formation_env as usv
 from usv_formation_env.cli import main
@@ -39,15 +40,16 @@ def test_replace_episodes_pads_the_obstacle_field():
     assert tally.obstacle_contact.shape == (3, 8, 3)
 
 
-def test_reference_table_equals_the_quintic_bit_for_bit():
-    sim = FleetSimulation(usv.make_config("paper2006"), batch_size=2)
-    state = sim.reset([0, 1])
+@pytest.mark.parametrize("batch", [1, 2])  # one episode takes a scalar path of its own
+def test_reference_table_equals_the_quintic_bit_for_bit(batch):
+    sim = FleetSimulation(usv.make_config("paper2006"), batch_size=batch)
+    state = sim.reset(list(range(batch)))
     times = [state.time]
     for _ in range(sim.config.simulation.guidance_steps + 3):
-        state, _ = sim.step(state, np.zeros((2, 8, 2)))
+        state, _ = sim.step(state, np.zeros((batch, 8, 2)))
         times.append(state.time)
     world = sim.world
-    for time in [*times, np.array([3.05, 0.1]), np.array([0.0, 1e6])]:
+    for time in [*times, np.array([3.05, 0.1])[:batch], np.array([1e6, 0.0])[:batch]]:
         direct = quintic_path(time, world.path_start, world.path_goal, world.path_duration)
         table = sim.barycenter_reference(time)
         assert all(np.array_equal(a, b) for a, b in zip(direct, table))
@@ -73,3 +75,23 @@ def test_benchmark_command_quick(tmp_path, capsys):
     )
     assert report["machine"]["cores"] and "pettingzoo: NSB step cost / random step cost - 1" in report["ratios"]
     assert "PettingZoo env, random" in capsys.readouterr().out
+
+
+def test_restart_starts_new_episodes_where_asked_and_leaves_the_others_alone():
+    env = usv.batched_env(scenario="open_water", num_envs=3, action_mode="velocity")
+    env.reset(seed=[10, 11, 12])
+    zeros = np.zeros((3, env.n_vessels, 2), np.float32)
+    for _ in range(4):
+        env.step(zeros)
+    before = env.fleet_state
+    observations = env.restart([1])
+    assert env.episode_steps.tolist() == [4, 0, 4]
+    assert env.episode_seeds[[0, 2]].tolist() == [10, 12] and env.episode_seeds[1] != 11
+    after = env.fleet_state
+    assert np.array_equal(after.eta[[0, 2]], before.eta[[0, 2]]) and not np.array_equal(after.eta[1], before.eta[1])
+    assert np.array_equal(observations, env.observations())
+    for bad in ([3], [-1], [0, 0], [[0]], [0.5]):
+        with pytest.raises(ValueError, match=r"episode indices in \[0, 3\)"):
+            env.restart(bad)
+    env.step(zeros)  # still usable
+    assert env.episode_steps.tolist() == [5, 1, 5]

@@ -154,6 +154,11 @@ class RecipeArgs:
         "training only: guidance steps each action is held for, rewards summed (train/shaping.py ActionRepeat); "
         "--gamma is then per decision; evaluations act every step",
     )
+    stagger_starts: bool = option(
+        False,
+        "training only: end each episode's first run at a random step (train/shaping.py StaggeredStarts), so that "
+        "the episodes of a rollout spread over the mission's phases instead of all sitting at the same one",
+    )
     norm_obs: bool = option(True, "normalise observations with running statistics (saved with the model)")
     norm_reward: bool = option(True, "scale rewards by a running estimate of the return's std (training only)")
     eval_scenarios: tuple[str, ...] = option(("paper2006",), "scenarios of the periodic evaluation")
@@ -363,18 +368,24 @@ def wrap_training_env(
 ):
     """(the wrapped training VecEnv of ``scenario``, the raw one below the wrappers).
 
-    The wrappers, innermost first: VecMonitor (the logged returns are the team reward's), the
-    training-only shaping and per-vessel distance term, ``fleet_slots`` (if given:
-    ``fleet_slots(venv, n_vessels)`` regroups the vessel slots, e.g. one slot per fleet),
-    the action repeat, VecNormalize, and outermost an :class:`EnvTimer` (the time spent
-    stepping all of them, :mod:`train.env_timer`). ``normalization``: None (new statistics, if
+    The wrappers, innermost first: the staggered first episodes (``--stagger-starts``),
+    VecMonitor (the logged returns are the team reward's), the training-only shaping and
+    per-vessel distance term, ``fleet_slots`` (if given: ``fleet_slots(venv, n_vessels)``
+    regroups the vessel slots, e.g. one slot per fleet), the action repeat, VecNormalize,
+    and outermost an :class:`EnvTimer` (the time spent stepping all of them,
+    :mod:`train.env_timer`). ``normalization``: None (new statistics, if
     ``--norm-obs``/``--norm-reward``), the path of saved statistics (a resumed run), or the
     VecNormalize of the previous curriculum stage, whose statistics carry over.
     """
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     raw = make_training_env(dataclasses.replace(args, scenario=scenario), heldout, seed_offset)
-    venv = VecMonitor(raw)
+    venv = raw
+    if args.stagger_starts:
+        from train.shaping import StaggeredStarts
+
+        venv = StaggeredStarts(venv, seed=args.seed * 1_000_003 + seed_offset)
+    venv = VecMonitor(venv)
     if args.shaping > 0 or args.vessel_distance > 0:
         from train.shaping import SlotProgressShaping
 
