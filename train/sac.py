@@ -13,8 +13,8 @@ the two algorithms share a setting: the velocity action in the heading frame
 distance and progress terms (``--vessel-distance 0.1 --shaping 1``), observations
 normalised by VecNormalize (rewards only with ``--norm-reward``: the replay buffer keeps
 the raw rewards, which SB3 then rescales by the statistics of the moment they are
-sampled). SAC's own settings (buffer, batch, update ratio, warm-up, entropy) come from a
-short measurement on ``open_water`` (docs/learners.md).
+sampled). SAC's own settings (buffer, batch, update ratio, warm-up, entropy) are reasoned
+from the 512 slots, not yet measured (docs/learners.md says why and gives the measurement).
 
 Action modes:
 
