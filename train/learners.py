@@ -35,9 +35,11 @@ _RESIDUAL_LADDER = (
     "--gamma", "0.97", "--gae-lambda", "0.95", "--action-repeat", "5", "--vessel-distance", "0.1",
     "--net-arch", "128", "128", "--num-envs", "32", "--n-steps", "32", "--batch-size", "2048",
     "--n-epochs", "10", "--learning-rate", "3e-4", "--clip-range", "0.2", "--log-std-init", "-1.0",
+    "--stagger-starts",
 )  # fmt: skip
 """Residual PPO over the speed-limited NSB of the ladder: the from-scratch recipe's horizon, frame and
-observation fields, with the residual's zero-initialised output and a smaller step size."""
+observation fields, with the residual's zero-initialised output, a smaller step size and staggered
+first episodes (the recipe of ``train/models/residual_dead_end``, docs/training.md)."""
 
 LEARNERS: dict[str, Learner] = {
     learner.name: learner
