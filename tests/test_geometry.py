@@ -5,7 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from usv_formation_env.geometry import closest_point_on_segments, pinv_sym2, rotation_2d, unit_or_default, wrap_angle
+from usv_formation_env.geometry import (
+    closest_point_on_segments,
+    k_smallest,
+    later_precedes,
+    pinv_sym2,
+    precedes,
+    rotation_2d,
+    unit_or_default,
+    wrap_angle,
+)
 
 
 def test_wrap_angle_maps_to_half_open_interval() -> None:
@@ -73,3 +82,44 @@ def test_pinv_sym2_of_projector_sums() -> None:
     np.testing.assert_allclose(pinv_sym2(mats), np.linalg.pinv(mats), rtol=1e-10, atol=1e-12)
     isotropic = np.broadcast_to(2.0 * np.eye(2), (3, 2, 2))
     np.testing.assert_allclose(pinv_sym2(isotropic), 0.5 * np.eye(2) * np.ones((3, 1, 1)), atol=1e-15)
+
+
+def _keys_with_ties_and_nans(rng: np.random.Generator, length: int) -> np.ndarray:
+    keys = rng.integers(0, 4, length).astype(float)  # few values: many ties
+    keys[rng.random(length) < 0.25] = np.nan
+    keys[rng.random(length) < 0.1] = np.inf
+    return keys
+
+
+def test_k_smallest_is_the_stable_sort_with_nan_last() -> None:
+    rng = np.random.default_rng(3)
+    for length in (1, 2, 5, 9):
+        keys = np.stack([_keys_with_ties_and_nans(rng, length) for _ in range(200)])
+        for k in range(length + 1):
+            np.testing.assert_array_equal(k_smallest(keys, k), np.argsort(keys, axis=-1, kind="stable")[:, :k])
+
+
+def test_precedes_is_a_strict_total_order_built_on_later_precedes() -> None:
+    keys = np.array([0.0, 0.0, 1.0, np.nan, np.nan, np.inf])
+    index = np.arange(keys.size)
+    a, b = np.meshgrid(index, index, indexing="ij")
+    before = precedes(keys[a], a, keys[b], b)
+    off_diagonal = a != b
+    np.testing.assert_array_equal(before[off_diagonal], ~before.T[off_diagonal])  # exactly one of two precedes
+    later = a > b
+    np.testing.assert_array_equal(before[later], later_precedes(keys[a], keys[b])[later])
+
+
+def test_compiled_k_smallest_matches_numpy() -> None:
+    pytest.importorskip("numba")
+    from usv_formation_env.kernels import _k_smallest
+
+    rng = np.random.default_rng(4)
+    for length in (1, 3, 8):
+        for _ in range(100):
+            keys = _keys_with_ties_and_nans(rng, length)
+            for k in range(length + 1):
+                order = np.full(length, -1, dtype=np.int64)
+                count = _k_smallest(keys, k, order)
+                assert count == k
+                np.testing.assert_array_equal(order[:count], k_smallest(keys, k))

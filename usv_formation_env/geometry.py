@@ -111,14 +111,24 @@ def pinv_sym2(mat: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
     return np.stack([np.stack([i00, i01], axis=-1), np.stack([i01, i11], axis=-1)], axis=-2)
 
 
+def later_precedes(key_later, key_earlier):
+    """Whether a candidate is selected before one of a lower index, elementwise: its key is smaller, or only the other's is NaN.
+
+    The rule of :func:`precedes` where the indices are known to be in that order: the
+    compiled backend's insertion pass (``kernels._k_smallest``) meets every candidate
+    after the ones it keeps, and selects with this alone.
+    """
+    return (key_later < key_earlier) | ((key_earlier != key_earlier) & (key_later == key_later))
+
+
 def precedes(key_a, index_a, key_b, index_b):
     """Whether candidate a is selected before candidate b, elementwise: the smaller key first, the lower index among equal keys.
 
     The order of a stable sort (``np.argsort(kind="stable")``), NaN keys last. The one
-    rule of :func:`k_smallest`; the compiled backend selects with it too, one row at a time.
+    rule of :func:`k_smallest`, written by :func:`later_precedes`: of two distinct
+    candidates exactly one precedes the other.
     """
-    lower = index_a < index_b
-    return (key_a < key_b) | ((key_a == key_b) & lower) | ((key_b != key_b) & ((key_a == key_a) | lower))
+    return select(index_a < index_b, np.logical_not(later_precedes(key_b, key_a)), later_precedes(key_a, key_b))
 
 
 def k_smallest(keys, k):

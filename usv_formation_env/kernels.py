@@ -198,7 +198,7 @@ _formation_task = _compile(nsb.formation_task_velocity)
 _candidate_active = _compile(nsb.candidate_active)
 _vessels_first = _compile(nsb.vessels_come_first)
 _priority_key = _compile(nsb.priority_key, select=_select)
-_precedes = _compile(geometry.precedes, select=_select)
+_later_precedes = _compile(geometry.later_precedes)
 _task_level = _compile(nsb.task_level, select=_select)
 _obstacle_gain = _compile(nsb.obstacle_gain, select=_select)
 _obstacle_task_error = _compile(nsb.obstacle_task_error, select=_select)
@@ -217,6 +217,8 @@ def _k_smallest(keys, k, order):
     One pass over the row keeps the first places sorted by
     :func:`~usv_formation_env.geometry.precedes` (an insertion into them where a key
     precedes the last one kept): the same order as numpy's ranks, without allocating.
+    The pass meets each candidate after every one it keeps, so the rule reduces to
+    :func:`~usv_formation_env.geometry.later_precedes`.
     """
     limit = min(k, keys.shape[0])
     count = 0
@@ -225,11 +227,11 @@ def _k_smallest(keys, k, order):
         if count < limit:
             place = count
             count += 1
-        elif limit > 0 and _precedes(key, c, keys[order[limit - 1]], order[limit - 1]):
+        elif limit > 0 and _later_precedes(key, keys[order[limit - 1]]):
             place = limit - 1
         else:
             continue
-        while place > 0 and _precedes(key, c, keys[order[place - 1]], order[place - 1]):
+        while place > 0 and _later_precedes(key, keys[order[place - 1]]):
             order[place] = order[place - 1]
             place -= 1
         order[place] = c
