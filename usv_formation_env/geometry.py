@@ -12,6 +12,8 @@ __all__ = [
     "UNIT_EPS",
     "closest_point_on_segments",
     "k_smallest",
+    "later_precedes",
+    "norm_entries",
     "pinv_sym2",
     "pinv_sym2_entries",
     "precedes",
@@ -62,13 +64,18 @@ UNIT_EPS = 1e-9
 """Length below which :func:`unit_entries` maps a vector to north, m."""
 
 
+def norm_entries(x_n, x_e):
+    """Euclidean norm of (x_n, x_e), elementwise; the norm of :func:`unit_entries`."""
+    return np.sqrt(x_n * x_n + x_e * x_e)
+
+
 def unit_entries(x_n, x_e, eps=UNIT_EPS):
     """Unit vector and norm of (x_n, x_e), elementwise: (u_n, u_e, norm); a vector shorter than eps maps to north.
 
     The fallback guards the obstacle task's r_hat when a vessel sits on an obstacle
     point: any fixed unit vector keeps the task well defined there.
     """
-    norm = np.sqrt(x_n * x_n + x_e * x_e)
+    norm = norm_entries(x_n, x_e)
     safe = norm > eps
     scale = select(safe, norm, 1.0)
     return select(safe, x_n / scale, 1.0), select(safe, x_e / scale, 0.0), norm

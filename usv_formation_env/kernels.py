@@ -191,7 +191,8 @@ _fit_scale = _compile(saturation.fit_scale, select=_select)
 _add_within_limit = _compile(saturation.add_within_limit, select=_select, fit_scale=_fit_scale)
 _keep_if_fits = _compile(saturation.keep_if_fits, select=_select)
 _pinv2 = _compile(geometry.pinv_sym2_entries, select=_select)
-_unit = _compile(geometry.unit_entries, select=_select)
+_norm = _compile(geometry.norm_entries)
+_unit = _compile(geometry.unit_entries, select=_select, norm_entries=_norm)
 _barycenter_task = _compile(nsb.barycenter_task_velocity)
 _slot_error = _compile(nsb.slot_error)
 _formation_task = _compile(nsb.formation_task_velocity)
@@ -202,7 +203,8 @@ _later_precedes = _compile(geometry.later_precedes)
 _task_level = _compile(nsb.task_level, select=_select)
 _obstacle_gain = _compile(nsb.obstacle_gain, select=_select)
 _obstacle_task_error = _compile(nsb.obstacle_task_error, select=_select)
-_obstacle_candidate = _compile(obstacles.obstacle_candidate, select=_select, unit_entries=_unit)
+_signed_distance = _compile(obstacles.signed_distance, select=_select)
+_obstacle_candidate = _compile(obstacles.obstacle_candidate, select=_select, unit_entries=_unit, signed_distance=_signed_distance)
 _vessel_candidate = _compile(obstacles.vessel_candidate, select=_select, unit_entries=_unit)
 
 # Rows of a candidate work array (one column per obstacle, then per other vessel).
@@ -251,15 +253,20 @@ def _fleet_mean(positions, b):
 
 
 @_jit
-def _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand):
+def _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand, directions):
     """Columns 0..O-1 of the candidate work array ``cand`` for a vessel at p: the obstacles of episode b.
 
     Each column holds what :func:`~usv_formation_env.obstacles.closest_obstacle_points`
-    gives for that obstacle (:func:`~usv_formation_env.obstacles.obstacle_candidate`).
+    gives for that obstacle (:func:`~usv_formation_env.obstacles.obstacle_candidate`);
+    the unit vectors (rows ``_CAND_RN``, ``_CAND_RE``) only where ``directions`` asks
+    for them (the observation needs the points and distances alone).
     """
     for o in range(segments.shape[1]):
         off_n, off_e, inside = _obstacle_offset(p_n, p_e, segments, orientation, b, o)
-        cand[_CAND_RN, o], cand[_CAND_RE, o], cand[_CAND_D, o] = _obstacle_candidate(off_n, off_e, inside, valid[b, o])
+        if directions:
+            cand[_CAND_RN, o], cand[_CAND_RE, o], cand[_CAND_D, o] = _obstacle_candidate(off_n, off_e, inside, valid[b, o])
+        else:
+            cand[_CAND_D, o] = _signed_distance(_norm(off_n, off_e), inside, valid[b, o])
         cand[_CAND_PN, o] = p_n - off_n
         cand[_CAND_PE, o] = p_e - off_e
 
@@ -418,7 +425,7 @@ def _nsb_loop(
             nom_n = v_b[b, 0] + v_f[b, i, 0]
             nom_e = v_b[b, 1] + v_f[b, i, 1]
             # Candidates: the closest point of every obstacle, then every other vessel.
-            _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand)
+            _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand, True)
             for j in range(n):
                 c = num_obs + j
                 cand[_CAND_RN, c], cand[_CAND_RE, c], cand[_CAND_D, c] = _vessel_candidate(
@@ -593,7 +600,7 @@ def _observation_loop(
                 )  # fmt: skip
                 _put(out, b, i, vessels_col + slot * _VESSEL_WIDTH, near, low, high)
             # The k_o nearest obstacles by signed distance, from the candidates of the NSB loop.
-            _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand)
+            _obstacle_candidates(p_n, p_e, segments, orientation, valid, b, cand, False)
             count = _k_smallest(cand[_CAND_D], k_o, order)
             for slot in range(k_o):
                 chosen = slot < count

@@ -23,6 +23,7 @@ __all__ = [
     "closest_obstacle_points",
     "obstacle_candidate",
     "obstacle_field",
+    "signed_distance",
     "stack_fields",
     "vessel_candidate",
     "vessel_candidates",
@@ -156,7 +157,15 @@ def obstacle_candidate(offset_n, offset_e, inside, valid):
     for an invalid (padding) obstacle slot.
     """
     r_n, r_e, norm = unit_entries(offset_n, offset_e)
-    return select(inside, -r_n, r_n), select(inside, -r_e, r_e), select(valid, select(inside, -norm, norm), np.inf)
+    return select(inside, -r_n, r_n), select(inside, -r_e, r_e), signed_distance(norm, inside, valid)
+
+
+def signed_distance(norm, inside, valid):
+    """The signed distance of :func:`obstacle_candidate` from the norm of the offset (m), elementwise.
+
+    Negative ``inside`` a polygon, +inf for an invalid (padding) obstacle slot.
+    """
+    return select(valid, select(inside, -norm, norm), np.inf)
 
 
 def vessel_candidate(own_n, own_e, other_n, other_e, same):
