@@ -26,6 +26,7 @@ __all__ = [
     "ConfigError",
     "ControllerConfig",
     "EnvConfig",
+    "FaultConfig",
     "FleetConfig",
     "FormationConfig",
     "GuidanceConfig",
@@ -522,6 +523,8 @@ class FleetConfig:
             scenarios, and :func:`dataclasses.replace` and :func:`config_from_dict` keep it.
         reward: weights of the team reward (RL environments and evaluation).
         env: settings of the RL environment adapters.
+        faults: vessel loss, degraded actuators, degraded sensing and a varying current
+            (:class:`FaultConfig`; all off by default).
     """
 
     n_vessels: int = 8
@@ -538,6 +541,7 @@ class FleetConfig:
     # Defined at the end of the module: the lambdas look the classes up at call time.
     reward: RewardConfig = field(default_factory=lambda: RewardConfig())
     env: EnvConfig = field(default_factory=lambda: EnvConfig())
+    faults: FaultConfig = field(default_factory=lambda: FaultConfig())
 
     def __post_init__(self) -> None:
         n = self.n_vessels
@@ -561,10 +565,15 @@ class FleetConfig:
             "initial": InitialConfig,
             "reward": RewardConfig,
             "env": EnvConfig,
+            "faults": FaultConfig,
         }
         for name, cls in expected.items():
             if not isinstance(getattr(self, name), cls):
                 _fail("FleetConfig", name, getattr(self, name), f"must be a {cls.__name__}")
+        for name in ("loss_vessel", "actuator_vessel"):
+            index = getattr(self.faults, name)
+            if index is not None and index != "random" and index >= n:
+                _fail("FleetConfig", f"faults.{name}", index, f"must be a vessel index in [0, n_vessels={n})")
 
 
 _NESTED: dict[str, type] = {
@@ -870,4 +879,143 @@ class EnvConfig:
         _integer(owner, "render_fps", self.render_fps, 1)
 
 
-_NESTED.update(reward=RewardConfig, env=EnvConfig)
+def _fault_vessel(owner: str, name: str, value: Any) -> None:
+    if value is None or value == "random":
+        return
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+        _fail(owner, name, value, 'must be None (no fault), "random" (drawn per episode) or a vessel index >= 0')
+
+
+def _fault_time(owner: str, name: str, value: Any) -> float | tuple[float, float]:
+    """A time in s (a number >= 0) or a range (low, high) with 0 <= low <= high, normalised to float(s)."""
+    if isinstance(value, Sequence) and not isinstance(value, str):
+        if len(value) != 2:
+            _fail(owner, name, value, "expected a time in s or a range [low, high] of two times")
+        low, high = (_finite(owner, name, v) for v in value)
+        if not 0.0 <= low <= high:
+            _fail(owner, name, value, "a range [low, high] needs 0 <= low <= high")
+        return (low, high)
+    time = _finite(owner, name, value)
+    if time < 0.0:
+        _fail(owner, name, value, "must be >= 0 s")
+    return time
+
+
+def _probability(owner: str, name: str, value: Any, closed: bool) -> None:
+    p = _finite(owner, name, value)
+    if not (0.0 <= p <= 1.0 if closed else 0.0 <= p < 1.0):
+        _fail(owner, name, value, "must be in [0, 1]" if closed else "must be in [0, 1)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class FaultConfig:
+    """Faults of the fleet and an uncertain sea (all ours, not in the paper; every one off by default).
+
+    Each episode draws its faults at reset from its own generator stream of the episode
+    seed (:func:`usv_formation_env.faults.episode_fault_rng`), apart from the streams of
+    the initial poses and of the world, so that switching a fault on or off never
+    changes the initial configuration or the world of a seed. :mod:`usv_formation_env.faults`
+    and ``docs/faults.md`` describe the models.
+
+    Vessel loss (the paper's "loss of vehicles to the formation"): at the loss time the
+    vessel's thrust drops to zero for good; it drifts with the current, stays a hull that
+    the others avoid (their vessel-avoidance task keeps seeing it) and leaves the
+    formation, which re-forms with the survivors (template and slot assignment re-made
+    for n - 1 slots).
+
+    Attributes:
+        loss_vessel: which vessel is lost: None (no loss), "random" (drawn uniformly per
+            episode) or a vessel index in [0, n_vessels).
+        loss_time: when, s of mission time: a time, or a range [low, high] drawn
+            uniformly per episode.
+        loss_probability: probability that an episode has the loss at all, in [0, 1].
+        actuator_vessel: which vessel's actuators degrade (a fouled propeller, a stuck
+            rudder): None (none), "random" or a vessel index in [0, n_vessels).
+        actuator_time: when, s: a time or a range [low, high] drawn uniformly.
+        actuator_probability: probability that an episode has the degradation, in [0, 1].
+        surge_limit_fraction: after the degradation the vessel's surge force is limited
+            to this fraction of its limit (``ControllerConfig.max_surge_force``, or when
+            that is None the thrust action's full scale ``EnvConfig.thrust_surge_limit``),
+            in [0, 1].
+        yaw_limit_fraction: the same for the yaw moment (``max_yaw_moment``, else
+            ``EnvConfig.thrust_yaw_limit``), in [0, 1].
+        position_noise: standard deviation of the Gaussian noise on every observed
+            position (north and east, each vessel's own included), m. Drawn afresh at
+            every guidance step for every observer and every observed vessel.
+        velocity_noise: standard deviation of the Gaussian noise on every observed
+            velocity (surge u and sway v of the observed vessel), m/s.
+        neighbour_delay_steps: the other vessels' positions and velocities reach each
+            vessel this many guidance steps late (an integer >= 0); its own arrive at once.
+        neighbour_drop_probability: probability that one vessel's update of one other
+            vessel is lost in a guidance step; the last value received is held, in [0, 1).
+        current_magnitude_std: stationary standard deviation of the first-order
+            Gauss-Markov variation of the current's magnitude |w|, N (Fossen, Handbook of
+            Marine Craft Hydrodynamics and Motion Control, 2011, sec. 8.3:
+            V_dot + mu V = white noise); the magnitude stays >= 0.
+        current_direction_std: the same for the current's direction, rad.
+        current_time_constant: 1 / mu of both processes, s. The processes start at 0
+            (the constant current) and are stepped exactly once per guidance step.
+    """
+
+    loss_vessel: int | Literal["random"] | None = None
+    loss_time: float | tuple[float, float] = 30.0
+    loss_probability: float = 1.0
+    actuator_vessel: int | Literal["random"] | None = None
+    actuator_time: float | tuple[float, float] = 0.0
+    actuator_probability: float = 1.0
+    surge_limit_fraction: float = 1.0
+    yaw_limit_fraction: float = 1.0
+    position_noise: float = 0.0
+    velocity_noise: float = 0.0
+    neighbour_delay_steps: int = 0
+    neighbour_drop_probability: float = 0.0
+    current_magnitude_std: float = 0.0
+    current_direction_std: float = 0.0
+    current_time_constant: float = 60.0
+
+    def __post_init__(self) -> None:
+        owner = "FaultConfig"
+        for name in ("loss_vessel", "actuator_vessel"):
+            _fault_vessel(owner, name, getattr(self, name))
+        for name in ("loss_time", "actuator_time"):
+            object.__setattr__(self, name, _fault_time(owner, name, getattr(self, name)))
+        for name in ("loss_probability", "actuator_probability", "surge_limit_fraction", "yaw_limit_fraction"):
+            _probability(owner, name, getattr(self, name), closed=True)
+        _probability(owner, "neighbour_drop_probability", self.neighbour_drop_probability, closed=False)
+        for name in ("position_noise", "velocity_noise", "current_magnitude_std", "current_direction_std"):
+            _non_negative(owner, name, getattr(self, name))
+        _integer(owner, "neighbour_delay_steps", self.neighbour_delay_steps, 0)
+        _positive(owner, "current_time_constant", self.current_time_constant)
+
+    @property
+    def vessel_loss(self) -> bool:
+        """A vessel may be lost."""
+        return self.loss_vessel is not None and self.loss_probability > 0.0
+
+    @property
+    def actuator_degradation(self) -> bool:
+        """A vessel's actuators may degrade."""
+        return self.actuator_vessel is not None and self.actuator_probability > 0.0
+
+    @property
+    def degraded_sensing(self) -> bool:
+        """Observations are noisy, delayed or dropped."""
+        return (
+            self.position_noise > 0.0
+            or self.velocity_noise > 0.0
+            or self.neighbour_delay_steps > 0
+            or self.neighbour_drop_probability > 0.0
+        )
+
+    @property
+    def varying_current(self) -> bool:
+        """The current varies (Gauss-Markov in magnitude or direction)."""
+        return self.current_magnitude_std > 0.0 or self.current_direction_std > 0.0
+
+    @property
+    def active(self) -> bool:
+        """Any fault model is on (False with the defaults: the fault-free step path runs)."""
+        return self.vessel_loss or self.actuator_degradation or self.degraded_sensing or self.varying_current
+
+
+_NESTED.update(reward=RewardConfig, env=EnvConfig, faults=FaultConfig)
