@@ -68,11 +68,19 @@ class NumpyBackend:
         self.model = VesselModel.from_config(config.vessel)
 
     def advance(
-        self, state: FleetState, command: np.ndarray, thrust: bool, current: np.ndarray, field: ObstacleField
+        self,
+        state: FleetState,
+        command: np.ndarray,
+        thrust: bool,
+        current: np.ndarray,
+        field: ObstacleField,
+        tau_limit: np.ndarray | None = None,
     ) -> Advanced:
         """One guidance step with ``command`` (B, n, 2) held: NED velocities (m/s), or [tau1, tau3] if ``thrust``.
 
-        ``current``: the force w of each episode, N, (B, 2); ``field``: the obstacles.
+        ``current``: the force w of each episode, N, (B, 2); ``field``: the obstacles;
+        ``tau_limit``: per-vessel actuator limits [|tau1| (N), |tau3| (N m)] (B, n, 2)
+        applied after the controller (faults: 0 for a lost vessel), or None.
         """
         sim = self.config.simulation
         eta, nu, ctrl = state.eta, state.nu, state.controller
@@ -85,6 +93,8 @@ class NumpyBackend:
                 tau = command
             else:
                 tau, ctrl = maneuvering_control(self.config.controller, eta, nu, command, ctrl, sim.control_dt)
+            if tau_limit is not None:
+                tau = np.minimum(np.maximum(tau, -tau_limit), tau_limit)
             tau_sq += tau * tau
             for _ in range(sim.physics_steps_per_control):
                 eta, nu = rk4_step(self.model, eta, nu, tau, current, sim.dt)

@@ -92,6 +92,7 @@ from .simulation import FleetSimulation, FleetState, StepRecord
 from .world import World, WorldSampler, episode_world_rng, sample_worlds
 
 __all__ = [
+    "FAULT_METRICS",
     "INT_METRICS",
     "METRICS",
     "SEED_BOUND",
@@ -121,10 +122,12 @@ METRICS = (
     "success",
 )
 """Names of ``infos["metrics"]``, documented in :mod:`usv_formation_env.env.parallel`."""
+FAULT_METRICS = ("survivors",)
+"""Names of ``infos["metrics"]`` after :data:`METRICS` when a fault model is on (``config.faults.active``)."""
 ACTION_SIZE = 2
 ACTION_SPACE = f"Box(-1.0, 1.0, ({ACTION_SIZE},), float32)"
 """The action space of one vessel in every action mode, as Gymnasium prints it."""
-INT_METRICS = frozenset({"clearance_violations", "contacts", "collisions"})
+INT_METRICS = frozenset({"clearance_violations", "contacts", "collisions", "survivors"})
 """The integer-valued names of :data:`METRICS` (counts); ``success`` is bool, the others float."""
 
 
@@ -345,14 +348,19 @@ class BatchedFleetEnv:
         if self.action_mode == "residual":
             nsb = action_to_velocity(self._nsb_entry()[2], self.config.env.velocity_scale)
         sim, state = self.simulation, self.fleet_state
-        sigma_bd, sigma_dot_bd = sim.barycenter_reference(state.time) if self._reference is None else self._reference
-        return sim.backend.observations(self.observation_layout, state, sigma_bd, sigma_dot_bd, sim.world.obstacles, nsb)
+        reference = sim.barycenter_reference(state.time) if self._reference is None else self._reference
+        return sim.observations(self.observation_layout, state, reference, nsb)
+
+    def alive(self) -> np.ndarray:
+        """The vessels not lost (faults), (B, n) bool; all True without a vessel-loss model."""
+        faults = self.fleet_state.faults
+        return np.ones((self.num_envs, self.n_vessels), dtype=bool) if faults is None else faults.alive.copy()
 
     def state(self) -> np.ndarray:
         """Global state vectors, float32 (B, S); fields in ``state_layout``."""
         sim, state = self.simulation, self.fleet_state
         sigma_bd, sigma_dot_bd = sim.barycenter_reference(state.time)
-        return build_state(self.state_layout, state, sigma_bd, sigma_dot_bd, sim.world.current)
+        return build_state(self.state_layout, state, sigma_bd, sigma_dot_bd, sim.current(state))
 
     # ------------------------------------------------------------ seeds and worlds
     def _seed_slot(self, b: int, seed: int | None) -> int:
@@ -428,12 +436,22 @@ class BatchedFleetEnv:
         return observations
 
     def _set_reset_infos(self) -> None:
-        self.reset_infos = {
-            "reward_terms": {name: np.zeros(self.num_envs) for name in REWARD_TERMS},
-            "cost": np.zeros(self.num_envs),
-            "metrics": self._initial_metrics(),
-            "episode_seed": self.episode_seeds.copy(),
-        }
+        self.reset_infos = self._with_faults(
+            {
+                "reward_terms": {name: np.zeros(self.num_envs) for name in REWARD_TERMS},
+                "cost": np.zeros(self.num_envs),
+                "metrics": self._initial_metrics(),
+                "episode_seed": self.episode_seeds.copy(),
+            }
+        )
+
+    def _with_faults(self, infos: dict[str, Any]) -> dict[str, Any]:
+        """``infos`` with ``"dead"`` (B, n) and the metric ``survivors`` (B,) when a fault model is on."""
+        if self.simulation.faults_active:
+            alive = self.alive()
+            infos["dead"] = ~alive
+            infos["metrics"]["survivors"] = alive.sum(axis=1)
+        return infos
 
     def _restart(self, episodes: np.ndarray) -> None:
         """Restart the given episodes (indices) with the next seed of each slot."""
@@ -524,12 +542,14 @@ class BatchedFleetEnv:
         self._state, self._record, self._reference, self._tally = state, record, reference, tally
         self._steps, self._returns = steps, returns
         observations = self.observations()
-        infos: dict[str, Any] = {
-            "reward_terms": out.terms,
-            "cost": out.cost,
-            "metrics": self._step_metrics(out),
-            "episode_seed": self.episode_seeds,
-        }
+        infos: dict[str, Any] = self._with_faults(
+            {
+                "reward_terms": out.terms,
+                "cost": out.cost,
+                "metrics": self._step_metrics(out),
+                "episode_seed": self.episode_seeds,
+            }
+        )
         done = terminated | truncated
         if done.any():
             infos["done"] = done
@@ -566,9 +586,10 @@ class BatchedFleetEnv:
     def _initial_metrics(self) -> dict[str, np.ndarray]:
         state = self.fleet_state
         pos = state.positions
-        clearance = vessel_clearance(*closest_distances(self.simulation.world.obstacles, pos)).min(axis=-1)
-        fe = formation_error(pos, state.offsets)
-        be = barycenter_error(pos, self._reference[0])
+        alive = None if state.faults is None else state.faults.alive
+        clearance = vessel_clearance(*closest_distances(self.simulation.world.obstacles, pos), alive).min(axis=-1)
+        fe = formation_error(pos, state.offsets, alive)
+        be = barycenter_error(pos, self._reference[0], alive)
         zeros = np.zeros(self.num_envs, dtype=np.int64)
         thresholds = self.config.reward
         return {

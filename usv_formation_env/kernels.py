@@ -57,7 +57,7 @@ import numba
 import numpy as np
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
-from . import control, dynamics, geometry, metrics, observation, obstacles, reward, vecmath
+from . import control, dynamics, faults, geometry, metrics, observation, obstacles, reward, vecmath
 from .backend import NumpyBackend
 from .config import ControllerConfig, VesselConfig
 from .guidance import nsb, saturation
@@ -284,7 +284,7 @@ _WORK_ROWS = 15
 
 def _advance_loop(
     eta, nu, surge_int, yaw_int, course_cmd, command, thrust, coef_array, gains_array, current,
-    segments, orientation, valid, control_steps, physics_steps, dt, control_dt,
+    segments, orientation, valid, control_steps, physics_steps, dt, control_dt, limited, tau_limit,
     tau_sq, min_ves, min_obs,
 ):  # fmt: skip
     batch, n = eta.shape[0], eta.shape[1]
@@ -320,6 +320,10 @@ def _advance_loop(
                         gains, x[_PSI, i], x[_U, i], x[_V, i], x[_R, i], x[_CMD_N, i], x[_CMD_E, i],
                         x[_SURGE_INT, i], x[_YAW_INT, i], x[_COURSE, i], control_dt,
                     )  # fmt: skip
+            if limited:  # per-vessel actuator limits of the fault models, as the numpy backend clips them
+                for i in range(n):
+                    x[_TAU1, i] = min(max(x[_TAU1, i], -tau_limit[b, i, 0]), tau_limit[b, i, 0])
+                    x[_TAU3, i] = min(max(x[_TAU3, i], -tau_limit[b, i, 1]), tau_limit[b, i, 1])
             for i in range(n):
                 x[_TAU1_SQ, i] += x[_TAU1, i] * x[_TAU1, i]
                 x[_TAU3_SQ, i] += x[_TAU3, i] * x[_TAU3, i]
@@ -618,7 +622,7 @@ _weighted_terms = _compile(reward.weighted_terms)
 
 
 def _score_loop(
-    positions, offsets, sigma_bd, tau_ms, min_ves, min_obs, safe, hull, weights,
+    positions, offsets, sigma_bd, tau_ms, min_ves, min_obs, safe, hull, weights, alive,
     prev_vessel, prev_obstacle, collisions, violations, min_clearance, effort_sum,
     fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort, terms, rewards,
 ):  # fmt: skip
@@ -632,31 +636,41 @@ def _score_loop(
         fleet_clearance = np.inf
         count = 0
         onset = 0
+        survivors = 0
         for i in range(n):
-            e_n = _slot_error(offsets[b, i, 0], positions[b, i, 0], mean_n)
-            e_e = _slot_error(offsets[b, i, 1], positions[b, i, 1], mean_e)
-            sq += e_n * e_n + e_e * e_e
+            # After a vessel loss the survivors are scored (team_reward): a lost hull's
+            # clearance, effort and obstacle contacts do not count, its contacts with a survivor do.
+            here = alive[b, i]
+            if here:
+                survivors += 1
+                e_n = _slot_error(offsets[b, i, 0], positions[b, i, 0], mean_n)
+                e_e = _slot_error(offsets[b, i, 1], positions[b, i, 1], mean_e)
+                sq += e_n * e_n + e_e * e_e
             c = np.inf
             for j in range(n):
                 c = min(c, min_ves[b, i, j])
-                touch = j > i and _vessels_touch(min_ves[b, i, j], hull)
+                touch = j > i and (here or alive[b, j]) and _vessels_touch(min_ves[b, i, j], hull)
                 vessel_contact[b, i, j] = touch
                 count += touch
                 onset += _onset(touch, prev_vessel[b, i, j])
             for o in range(num_obs):
                 c = min(c, min_obs[b, i, o])
-                touch = _obstacle_touch(min_obs[b, i, o], hull)
+                touch = here and _obstacle_touch(min_obs[b, i, o], hull)
                 obstacle_contact[b, i, o] = touch
                 count += touch
                 onset += _onset(touch, prev_obstacle[b, i, o])
-            clearance[b, i] = c
-            fleet_clearance = min(fleet_clearance, c)
-            short += _shortfall(c, safe)
-            eff += _effort(tau_ms[b, i, 0], tau_ms[b, i, 1])
-        fe[b] = np.sqrt(sq / n)
+            if here:
+                clearance[b, i] = c
+                fleet_clearance = min(fleet_clearance, c)
+                short += _shortfall(c, safe)
+                eff += _effort(tau_ms[b, i, 0], tau_ms[b, i, 1])
+            else:
+                clearance[b, i] = np.inf
+        counted = max(survivors, 1)
+        fe[b] = np.sqrt(sq / counted)
         be[b] = _hypot(sigma_bd[b, 0] - mean_n, sigma_bd[b, 1] - mean_e)
-        violation[b] = short / n
-        effort[b] = eff / n
+        violation[b] = short / counted
+        effort[b] = eff / counted
         contacts[b] = count
         weighted = _weighted_terms(weights, fe[b], be[b], violation[b], float(count), effort[b])
         for k in range(terms.shape[0]):
@@ -691,8 +705,16 @@ class NumbaBackend(NumpyBackend):
         self._nsb_params = np.array(nsb.NsbParameters.from_config(config.guidance), dtype=float)
         self._term_weights = reward.term_weights(config.reward)
         self._checked_layout: tuple = (None, None, None)
+        self._no_limit = np.zeros((0, 0, 2))  # the tau_limit argument when no limits apply (never read)
+        self._alive = np.ones((0, 0), dtype=np.bool_)
 
-    def advance(self, state, command, thrust, current, field):
+    def _every_vessel(self, batch: int, n: int) -> np.ndarray:
+        """An all-True (batch, n) mask, kept between calls."""
+        if self._alive.shape != (batch, n):
+            self._alive = np.ones((batch, n), dtype=np.bool_)
+        return self._alive
+
+    def advance(self, state, command, thrust, current, field, tau_limit=None):
         sim = self.config.simulation
         eta, nu = np.array(state.eta, order="C"), np.array(state.nu, order="C")
         ctrl = state.controller
@@ -707,7 +729,8 @@ class NumbaBackend(NumpyBackend):
             eta, nu, surge, yaw, course, np.ascontiguousarray(command), thrust, self._coefficients, self._gains,
             np.ascontiguousarray(current), np.ascontiguousarray(field.segments), np.ascontiguousarray(field.orientation),
             np.ascontiguousarray(field.valid), sim.control_steps_per_guidance, sim.physics_steps_per_control, sim.dt,
-            sim.control_dt, tau_sq, min_ves, min_obs,
+            sim.control_dt, tau_limit is not None, self._no_limit if tau_limit is None else np.ascontiguousarray(tau_limit),
+            tau_sq, min_ves, min_obs,
         )  # fmt: skip
         if not thrust:
             ctrl = control.ControllerState(surge_integral=surge, yaw_integral=yaw, course_command=course)
@@ -763,6 +786,12 @@ class NumbaBackend(NumpyBackend):
         config = self.config
         positions = np.ascontiguousarray(state.eta[..., :2])
         batch, n = positions.shape[:2]
+        offsets = state.offsets
+        if state.faults is None:
+            alive = self._every_vessel(batch, n)
+        else:  # the survivors' formation in the loop's all-vessel coordinates
+            alive = np.ascontiguousarray(state.faults.alive)
+            offsets, sigma_bd = faults.fleet_frame(positions, offsets, alive, sigma_bd)
         num_obs = record.min_obstacle_distance.shape[2]
         if tally.obstacle_contact.shape[2] != num_obs:
             raise ValueError(f"tally has {tally.obstacle_contact.shape[2]} obstacle slots, the step record {num_obs}")
@@ -779,9 +808,9 @@ class NumbaBackend(NumpyBackend):
             tally.control_effort_sum.copy(),
         )  # fmt: skip
         _loop((_score_serial, _score_parallel), batch)(
-            positions, np.ascontiguousarray(state.offsets), np.ascontiguousarray(sigma_bd), record.tau_mean_square,
+            positions, np.ascontiguousarray(offsets), np.ascontiguousarray(sigma_bd), record.tau_mean_square,
             record.min_vessel_distance, record.min_obstacle_distance, config.guidance.safe_distance,
-            config.vessel.hull_radius, self._term_weights, tally.vessel_contact, tally.obstacle_contact, *totals,
+            config.vessel.hull_radius, self._term_weights, alive, tally.vessel_contact, tally.obstacle_contact, *totals,
             fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort, terms, rewards,
         )  # fmt: skip
         out = reward.reward_output(

@@ -41,6 +41,7 @@ __all__ = [
     "contact_pairs",
     "control_effort",
     "formation_error",
+    "survivor_mean",
     "tally_step",
     "touches_obstacle",
     "update_tally",
@@ -55,25 +56,46 @@ YAW_MOMENT_REF_NM = 10.0
 """Yaw moment scale of the control effort, N m: k_p3 times one radian of course error."""
 
 
-def formation_error(positions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """RMS slot distance, m, (B,). positions, offsets: (B, n, 2)."""
-    error = slot_error(offsets, positions, positions.mean(axis=1, keepdims=True))
-    return np.sqrt(np.mean(np.einsum("bni,bni->bn", error, error), axis=1))
+def survivor_mean(values: np.ndarray, alive: np.ndarray) -> np.ndarray:
+    """Mean over the vessels in ``alive`` (B, n) bool of ``values`` (B, n, ...), (B, ...); 0 where none is."""
+    weight = alive.reshape(*alive.shape, *(1,) * (values.ndim - 2)).astype(float)
+    return (values * weight).sum(axis=1) / np.maximum(weight.sum(axis=1), 1.0)
 
 
-def barycenter_error(positions: np.ndarray, sigma_bd: np.ndarray) -> np.ndarray:
-    """|sigma_b,d - p_b|, m, (B,). positions (B, n, 2), sigma_bd (B, 2)."""
-    error = sigma_bd - positions.mean(axis=1)
+def formation_error(positions: np.ndarray, offsets: np.ndarray, alive: np.ndarray | None = None) -> np.ndarray:
+    """RMS slot distance, m, (B,). positions, offsets: (B, n, 2).
+
+    ``alive`` (B, n) bool: the RMS over the survivors of a vessel loss, whose offsets
+    are taken from the survivors' barycenter (the lost vessels' are ignored).
+    """
+    if alive is None:
+        error = slot_error(offsets, positions, positions.mean(axis=1, keepdims=True))
+        return np.sqrt(np.mean(np.einsum("bni,bni->bn", error, error), axis=1))
+    error = slot_error(offsets, positions, survivor_mean(positions, alive)[:, None, :])
+    return np.sqrt(survivor_mean(np.einsum("bni,bni->bn", error, error), alive))
+
+
+def barycenter_error(positions: np.ndarray, sigma_bd: np.ndarray, alive: np.ndarray | None = None) -> np.ndarray:
+    """|sigma_b,d - p_b|, m, (B,). positions (B, n, 2), sigma_bd (B, 2); ``alive``: p_b of the survivors."""
+    error = sigma_bd - (positions.mean(axis=1) if alive is None else survivor_mean(positions, alive))
     return hypot(error[..., 0], error[..., 1])
 
 
 def contact_pairs(
-    min_vessel_distance: np.ndarray, min_obstacle_distance: np.ndarray, hull_radius: float
+    min_vessel_distance: np.ndarray, min_obstacle_distance: np.ndarray, hull_radius: float, alive: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Contact flags: vessel pairs (B, n, n) (each pair counted once, i < j) and vessel-obstacle (B, n, O)."""
+    """Contact flags: vessel pairs (B, n, n) (each pair counted once, i < j) and vessel-obstacle (B, n, O).
+
+    ``alive`` (B, n) bool: after a vessel loss a survivor touching a lost hull counts,
+    two lost hulls touching each other or a lost hull touching an obstacle do not.
+    """
     n = min_vessel_distance.shape[-1]
     upper = np.triu(np.ones((n, n), dtype=bool), k=1)
-    return vessels_in_contact(min_vessel_distance, hull_radius) & upper, touches_obstacle(min_obstacle_distance, hull_radius)
+    vessels = vessels_in_contact(min_vessel_distance, hull_radius) & upper
+    obstacles = touches_obstacle(min_obstacle_distance, hull_radius)
+    if alive is None:
+        return vessels, obstacles
+    return vessels & (alive[:, :, None] | alive[:, None, :]), obstacles & alive[..., None]
 
 
 def vessels_in_contact(distance, hull_radius):
@@ -125,20 +147,26 @@ def clearance_shortfall(clearance, safe_distance):
     return np.minimum(np.maximum(safe_distance - clearance, 0.0), safe_distance) / safe_distance
 
 
-def control_effort(tau_mean_square: np.ndarray) -> np.ndarray:
-    """Normalised control effort per episode, (B,). tau_mean_square: (B, n, 2)."""
-    return vessel_effort(tau_mean_square[..., 0], tau_mean_square[..., 1]).mean(axis=-1)
+def control_effort(tau_mean_square: np.ndarray, alive: np.ndarray | None = None) -> np.ndarray:
+    """Normalised control effort per episode, (B,). tau_mean_square: (B, n, 2); ``alive``: the mean over the survivors."""
+    effort = vessel_effort(tau_mean_square[..., 0], tau_mean_square[..., 1])
+    return effort.mean(axis=-1) if alive is None else survivor_mean(effort, alive)
 
 
-def vessel_clearance(min_vessel_distance: np.ndarray, min_obstacle_distance: np.ndarray) -> np.ndarray:
+def vessel_clearance(
+    min_vessel_distance: np.ndarray, min_obstacle_distance: np.ndarray, alive: np.ndarray | None = None
+) -> np.ndarray:
     """Smallest distance of each vessel to another vessel or an obstacle, m, (B, n).
 
     The distances of the NSB obstacle task (centre to centre, centre to the closest
     obstacle point; negative inside a polygon), so that a clearance below the safe
     distance means exactly that an avoidance task is (or would be) active. Inputs are a
     :class:`~usv_formation_env.simulation.StepRecord`'s (B, n, n) and (B, n, O) minima.
+    ``alive`` (B, n) bool: a lost vessel's clearance is +inf (its distance to a survivor
+    stays in the survivor's clearance).
     """
-    return np.minimum(min_vessel_distance.min(axis=-1), min_obstacle_distance.min(axis=-1, initial=np.inf))
+    clearance = np.minimum(min_vessel_distance.min(axis=-1), min_obstacle_distance.min(axis=-1, initial=np.inf))
+    return clearance if alive is None else np.where(alive, clearance, np.inf)
 
 
 @dataclass(frozen=True)

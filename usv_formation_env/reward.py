@@ -45,6 +45,7 @@ from .metrics import (
     contact_pairs,
     control_effort,
     formation_error,
+    survivor_mean,
     update_tally,
     vessel_clearance,
 )
@@ -91,6 +92,13 @@ class RewardOutput:
 def team_reward(config: FleetConfig, state: FleetState, record: StepRecord, sigma_bd: np.ndarray) -> RewardOutput:
     """Team reward of one guidance step.
 
+    After a vessel loss (``state.faults``) the same function scores the n - k
+    survivors: the formation error is their RMS slot distance from their barycenter,
+    the barycenter error that of their barycenter, the clearance shortfall and the
+    control effort are means over them; a contact counts when a survivor is in it (a
+    survivor touching a lost hull included), so a lost hull drifting into an obstacle
+    or another lost hull costs nothing.
+
     Args:
         config: the mission; uses ``reward`` (weights), ``guidance.safe_distance`` and
             ``vessel.hull_radius``.
@@ -99,15 +107,17 @@ def team_reward(config: FleetConfig, state: FleetState, record: StepRecord, sigm
         sigma_bd: desired barycenter at ``state.time``, m, (B, 2).
     """
     safe_distance = config.guidance.safe_distance
-    fe = formation_error(state.positions, state.offsets)
-    be = barycenter_error(state.positions, sigma_bd)
-    clearance = vessel_clearance(record.min_vessel_distance, record.min_obstacle_distance)
-    violation = np.mean(clearance_shortfall(clearance, safe_distance), axis=-1)
+    alive = None if state.faults is None else state.faults.alive
+    fe = formation_error(state.positions, state.offsets, alive)
+    be = barycenter_error(state.positions, sigma_bd, alive)
+    clearance = vessel_clearance(record.min_vessel_distance, record.min_obstacle_distance, alive)
+    shortfall = clearance_shortfall(clearance, safe_distance)
+    violation = np.mean(shortfall, axis=-1) if alive is None else survivor_mean(shortfall, alive)
     vessel_contact, obstacle_contact = contact_pairs(
-        record.min_vessel_distance, record.min_obstacle_distance, config.vessel.hull_radius
+        record.min_vessel_distance, record.min_obstacle_distance, config.vessel.hull_radius, alive
     )
     count = vessel_contact.sum(axis=(1, 2)) + obstacle_contact.sum(axis=(1, 2))
-    effort = control_effort(record.tau_mean_square)
+    effort = control_effort(record.tau_mean_square, alive)
     return reward_output(config.reward, fe, be, clearance, violation, vessel_contact, obstacle_contact, count, effort)
 
 

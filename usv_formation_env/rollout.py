@@ -51,6 +51,8 @@ class MissionRecord:
         collisions: contact onsets (pairs coming into contact) per step, shape (T, B).
         control_effort: per step, shape (T, B).
         obstacles: obstacle segments for drawing, shape (O, K, 2, 2) (episode 0).
+        alive: the vessels not lost (faults), shape (T + 1, B, n) bool; the errors, the
+            summary and the acceptance checks are the survivors'.
     """
 
     config: FleetConfig
@@ -67,19 +69,23 @@ class MissionRecord:
     collisions: np.ndarray
     control_effort: np.ndarray
     obstacles: np.ndarray
+    alive: np.ndarray
 
     @property
     def formation_error(self) -> np.ndarray:
         """Formation error per step, m, shape (T + 1, B)."""
         t, b, n, _ = self.eta.shape
         pos = self.eta[..., :2].reshape(t * b, n, 2)
-        return formation_error(pos, self.offsets.reshape(t * b, n, 2)).reshape(t, b)
+        alive = None if self.alive.all() else self.alive.reshape(t * b, n)
+        return formation_error(pos, self.offsets.reshape(t * b, n, 2), alive).reshape(t, b)
 
     @property
     def barycenter_error(self) -> np.ndarray:
         """Barycenter error per step, m, shape (T + 1, B)."""
         t, b, n, _ = self.eta.shape
-        return barycenter_error(self.eta[..., :2].reshape(t * b, n, 2), self.sigma_bd.reshape(t * b, 2)).reshape(t, b)
+        alive = None if self.alive.all() else self.alive.reshape(t * b, n)
+        pos = self.eta[..., :2].reshape(t * b, n, 2)
+        return barycenter_error(pos, self.sigma_bd.reshape(t * b, 2), alive).reshape(t, b)
 
 
 class MissionRecorder:
@@ -111,12 +117,14 @@ class MissionRecorder:
         rows["nu"].append(state.nu)
         rows["offsets"].append(state.offsets)
         rows["sigma_bd"].append(self._sim.barycenter_reference(state.time)[0])
+        rows["alive"].append(np.ones(state.eta.shape[:2], dtype=bool) if state.faults is None else state.faults.alive)
 
     def add(self, guidance: GuidanceOutput, state: FleetState, record: StepRecord) -> None:
         """Record one step: the guidance computed before it, the state after it, what happened in it."""
-        ves, obs = contact_pairs(record.min_vessel_distance, record.min_obstacle_distance, self._hull)
-        effort = control_effort(record.tau_mean_square)
-        clearance = vessel_clearance(record.min_vessel_distance, record.min_obstacle_distance)
+        alive = None if state.faults is None else state.faults.alive
+        ves, obs = contact_pairs(record.min_vessel_distance, record.min_obstacle_distance, self._hull, alive)
+        effort = control_effort(record.tau_mean_square, alive)
+        clearance = vessel_clearance(record.min_vessel_distance, record.min_obstacle_distance, alive)
         tally = update_tally(self._tally, ves, obs, clearance, self._safe_distance, effort)
         onsets = tally.collisions - self._tally.collisions  # pairs coming into contact, not steps in contact
         self._tally = tally
@@ -125,7 +133,8 @@ class MissionRecorder:
         rows["obstacle_error"].append(guidance.obstacle_error)
         rows["obstacle_active"].append(guidance.obstacle_tasks.active.sum(axis=-1))
         rows["min_vessel_distance"].append(record.min_vessel_distance.min(axis=-1))
-        rows["min_obstacle_distance"].append(record.min_obstacle_distance.min(axis=-1, initial=np.inf))
+        min_obstacle = record.min_obstacle_distance.min(axis=-1, initial=np.inf)
+        rows["min_obstacle_distance"].append(min_obstacle if alive is None else np.where(alive, min_obstacle, np.inf))
         rows["collisions"].append(onsets)
         rows["control_effort"].append(effort)
 
@@ -137,7 +146,7 @@ class MissionRecorder:
         )
 
 
-_STATE_FIELDS = ["time", "eta", "nu", "offsets", "sigma_bd"]
+_STATE_FIELDS = ["time", "eta", "nu", "offsets", "sigma_bd", "alive"]
 _STEP_FIELDS = [
     "obstacle_error",
     "obstacle_active",
@@ -188,14 +197,17 @@ def summarize(record: MissionRecord, episode: int = 0) -> dict[str, Any]:
 
     The ``final_*`` quantities are taken over the final window of the episodes module
     (:func:`~usv_formation_env.episodes.final_window`: the states after the last 10 s
-    of steps), the final errors by its :func:`~usv_formation_env.episodes.error_means`.
+    of steps), the final errors by its :func:`~usv_formation_env.episodes.error_means`;
+    after a vessel loss they are the survivors' (the vessels alive at the end), and
+    ``survivors`` counts them.
     """
     b = episode
     steps = len(record.time) - 1
     window = np.arange(1 + final_window(steps, record.config.simulation.guidance_dt).start, steps + 1)  # state indices
-    pos = record.eta[window, b, :, :2]
-    psi = record.eta[window, b, :, 2]
-    r = record.nu[window, b, :, 2]
+    survivors = record.alive[-1, b]
+    pos = record.eta[window, b][:, survivors, :2]
+    psi = record.eta[window, b][:, survivors, 2]
+    r = record.nu[window, b][:, survivors, 2]
     current = np.asarray(record.config.current)
     into_current = float(np.arctan2(-current[1], -current[0]))
     mean_heading = np.angle(np.mean(np.exp(1j * psi), axis=0))  # per vessel, rad
@@ -203,6 +215,7 @@ def summarize(record: MissionRecord, episode: int = 0) -> dict[str, Any]:
     offset = (pos.mean(axis=1) - record.sigma_bd[window, b]).mean(axis=0)
     min_obstacle = float(np.min(record.min_obstacle_distance[:, b]))
     errors = error_means(record.formation_error[1:, b], record.barycenter_error[1:, b], record.config.simulation.guidance_dt)
+    fault_keys = {"survivors": int(survivors.sum())} if record.config.faults.active else {}
     return {
         "seed": record.seeds[b],
         "collisions": int(record.collisions[:, b].sum()),
@@ -217,4 +230,5 @@ def summarize(record: MissionRecord, episode: int = 0) -> dict[str, Any]:
         "final_peak_yaw_rate_rad_s": float(np.max(np.abs(r))),
         "obstacle_task_active_fraction": float(np.mean(record.obstacle_active[:, b] > 0)),
         "control_effort": float(np.mean(record.control_effort[:, b])),
+        **fault_keys,
     }

@@ -14,12 +14,14 @@ from dataclasses import replace
 
 import numpy as np
 
+from . import faults
 from .backend import NumpyBackend, resolve_backend
 from .config import ConfigError, FleetConfig
 from .control import ControllerState, initial_controller_state
 from .dynamics import VesselModel
 from .guidance.nsb import GuidanceOutput
-from .guidance.tasks import assign_slots_batched, quintic_path
+from .guidance.tasks import assign_slots_batched, formation_template, quintic_path
+from .observation import Layout
 from .state import FleetState, StepRecord
 from .world import World
 
@@ -87,6 +89,8 @@ class FleetSimulation:
         self.backend = make_backend(config)
         self._reference_table: tuple[np.ndarray, ...] | None = None
         self._inverse_guidance_dt = 1.0 / config.simulation.guidance_dt
+        self.faults_active = config.faults.active
+        """Some fault model is on: the states carry a :class:`~usv_formation_env.faults.FaultState`."""
 
     # ----------------------------------------------------------------- reset
     def sample_initial_poses(self, seeds: Sequence[int | None], episodes: Sequence[int] | None = None) -> np.ndarray:
@@ -119,23 +123,29 @@ class FleetSimulation:
 
     def reset(self, seed: int | Sequence[int | None] | None = None, eta: np.ndarray | None = None) -> FleetState:
         """Initial state: random poses from the episode seeds, or the given poses ``eta`` (B, n, 3)."""
+        seeds = episode_seeds(seed, self.batch_size)
         if eta is None:
-            eta = self.sample_initial_poses(episode_seeds(seed, self.batch_size))
+            eta = self.sample_initial_poses(seeds)
         eta = np.array(eta, dtype=float)
         expected = (self.batch_size, self.n_vessels, 3)
         if eta.shape != expected:
             raise ValueError(f"eta has shape {eta.shape}, expected {expected}")
         time = np.zeros(self.batch_size)
+        nu = np.zeros_like(eta)
         state = FleetState(
             time=time,
             eta=eta,
-            nu=np.zeros_like(eta),
+            nu=nu,
             controller=initial_controller_state(eta),
             offsets=np.zeros((self.batch_size, self.n_vessels, 2)),
             formation_angle=self.world.path_angle.copy(),
             assignment_time=time.copy(),
+            faults=self._fault_events(faults.draw_faults(self.config, seeds, eta, nu), time) if self.faults_active else None,
         )
         return self.assign_slots(state, np.ones(self.batch_size, dtype=bool), full_search=True)
+
+    def _fault_events(self, fault_state: faults.FaultState, time: np.ndarray) -> faults.FaultState:
+        return faults.apply_events(self.config, fault_state, time)[0]
 
     def reset_episodes(
         self, state: FleetState, episodes: Sequence[int], seeds: Sequence[int | None], eta: np.ndarray | None = None
@@ -153,6 +163,10 @@ class FleetSimulation:
             raise ValueError(f"eta has shape {fresh_eta.shape}, expected {(len(index), self.n_vessels, 3)}")
         fresh_ctrl = initial_controller_state(fresh_eta)
         ctrl = state.controller
+        fault_state = state.faults
+        if fault_state is not None:
+            fresh = faults.draw_faults(self.config, seeds, fresh_eta, np.zeros_like(fresh_eta))
+            fault_state = faults.restart_faults(fault_state, index, self._fault_events(fresh, np.zeros(len(index))))
 
         def put(old: np.ndarray, new: np.ndarray | float) -> np.ndarray:
             out = old.copy()
@@ -171,6 +185,7 @@ class FleetSimulation:
             offsets=put(state.offsets, 0.0),
             formation_angle=put(state.formation_angle, self.world.path_angle[index]),
             assignment_time=put(state.assignment_time, 0.0),
+            faults=fault_state,
         )
         which = np.zeros(self.batch_size, dtype=bool)
         which[index] = True
@@ -185,37 +200,62 @@ class FleetSimulation:
         slots only if it lowers their summed squared distance by more than
         ``reassign_hysteresis`` (paper: "an optimization algorithm that takes care of
         the instantaneous configuration"; the hysteresis keeps sigma_dot_f,d = 0 between
-        rare jumps). All the episodes in ``which`` are solved in one
-        :func:`~usv_formation_env.guidance.tasks.assign_slots_batched` call.
+        rare jumps). The episodes in ``which`` with the same number of vessels in the
+        formation are solved in one
+        :func:`~usv_formation_env.guidance.tasks.assign_slots_batched` call; after a
+        vessel loss the survivors share a template of their own number of slots
+        (``state.faults``), and a lost vessel's offset is 0.
         """
-        guidance = self.config.guidance
         offsets = state.offsets.copy()
         angles = state.formation_angle.copy()
         assigned = state.assignment_time.copy()
         episodes = np.flatnonzero(which)
-        if episodes.size == 0:
-            return replace(state, offsets=offsets, formation_angle=angles, assignment_time=assigned)
+        alive = None if state.faults is None else state.faults.alive[episodes]
+        survivors = np.full(episodes.size, self.n_vessels) if alive is None else alive.sum(axis=1)
+        for count in np.unique(survivors):
+            group = survivors == count
+            mask = None if count == self.n_vessels else alive[group]
+            chosen, new_offsets, new_angle = self._assign_group(state, episodes[group], mask, int(count), full_search)
+            if mask is not None:  # scatter the survivors' slots back; lost vessels have none
+                scattered = np.zeros((len(chosen), self.n_vessels, 2))
+                scattered[mask[np.isin(episodes[group], chosen)]] = new_offsets.reshape(-1, 2)
+                new_offsets = scattered
+            offsets[chosen], angles[chosen], assigned[chosen] = new_offsets, new_angle, state.time[chosen]
+        return replace(state, offsets=offsets, formation_angle=angles, assignment_time=assigned)
+
+    def _assign_group(
+        self, state: FleetState, episodes: np.ndarray, mask: np.ndarray | None, count: int, full_search: bool
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The slot assignment of ``episodes`` whose ``count`` vessels in ``mask`` (E, n) survive (None: every vessel).
+
+        Returns the episodes whose slots change, their new offsets (E', count, 2) and angles (E',).
+        """
+        guidance = self.config.guidance
         positions = state.positions[episodes]
+        offsets = state.offsets[episodes]
+        template = self.world.template[episodes]
+        if mask is not None:  # the survivors only, with a template of their number of slots
+            positions = positions[mask].reshape(len(episodes), count, 2)
+            offsets = offsets[mask].reshape(len(episodes), count, 2)
+            shape = formation_template(self.config.formation.shape, count, self.config.formation.size)
+            template = np.broadcast_to(shape, (len(episodes), count, 2))
         rel = positions - positions.mean(axis=1, keepdims=True)
         if self.world.rotate_formation:
             if full_search:
                 samples = guidance.rotation_samples
-                sector = 2.0 * np.pi / self.n_vessels
-                candidates = angles[episodes, None] + sector * np.arange(samples) / samples
+                sector = 2.0 * np.pi / count
+                candidates = state.formation_angle[episodes, None] + sector * np.arange(samples) / samples
             else:
-                candidates = angles[episodes, None]
+                candidates = state.formation_angle[episodes, None]
         else:
             candidates = self.world.path_angle[episodes, None]
-        new_offsets, new_angle, new_cost = assign_slots_batched(
-            rel, self.world.template[episodes], candidates, self.world.rotate_formation
-        )
+        new_offsets, new_angle, new_cost = assign_slots_batched(rel, template, candidates, self.world.rotate_formation)
         if not full_search:
-            diff = rel - offsets[episodes]
+            diff = rel - offsets
             current_cost = (diff * diff).reshape(len(episodes), -1).sum(axis=-1)
             better = new_cost < (1.0 - guidance.reassign_hysteresis) * current_cost
             episodes, new_offsets, new_angle = episodes[better], new_offsets[better], new_angle[better]
-        offsets[episodes], angles[episodes], assigned[episodes] = new_offsets, new_angle, state.time[episodes]
-        return replace(state, offsets=offsets, formation_angle=angles, assignment_time=assigned)
+        return episodes, new_offsets, new_angle
 
     # -------------------------------------------------------------- guidance
     def barycenter_reference(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -256,9 +296,40 @@ class FleetSimulation:
     def guidance(self, state: FleetState, reference: tuple[np.ndarray, np.ndarray] | None = None) -> GuidanceOutput:
         """The NSB velocity command for the current state (``reference``: its :meth:`barycenter_reference`, if known)."""
         sigma_bd, sigma_dot_bd = self.barycenter_reference(state.time) if reference is None else reference
-        return self.backend.nsb(state, sigma_bd, sigma_dot_bd, self.world.obstacles)
+        if state.faults is None:
+            return self.backend.nsb(state, sigma_bd, sigma_dot_bd, self.world.obstacles)
+        view = faults.fleet_view(state, self.config.faults, sigma_bd, sigma_dot_bd, self.world.obstacles)
+        return view.guidance(self.backend.nsb(view.state, view.sigma_bd, view.sigma_dot_bd, view.field))
+
+    def observations(
+        self,
+        layout: Layout,
+        state: FleetState,
+        reference: tuple[np.ndarray, np.ndarray],
+        nsb_velocity: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """The observations of ``state``, float32 (B, n, D), by the backend (:func:`~usv_formation_env.observation.build_observations`).
+
+        ``reference``: its :meth:`barycenter_reference`; ``nsb_velocity``: the NSB
+        command (B, n, 2) for the residual mode's fields, or None. With faults each
+        vessel observes its picture of the fleet (:func:`~usv_formation_env.faults.fleet_view`)
+        and a lost vessel's row is zero.
+        """
+        sigma_bd, sigma_dot_bd = reference
+        if state.faults is None:
+            return self.backend.observations(layout, state, sigma_bd, sigma_dot_bd, self.world.obstacles, nsb_velocity)
+        view = faults.fleet_view(state, self.config.faults, sigma_bd, sigma_dot_bd, self.world.obstacles)
+        command = None if nsb_velocity is None else np.repeat(nsb_velocity, view.observers, axis=0)
+        seen = view.own(self.backend.observations(layout, view.state, view.sigma_bd, view.sigma_dot_bd, view.field, command))
+        return np.where(view.alive[..., None], seen, np.float32(0.0))
 
     # ------------------------------------------------------------------ step
+    def current(self, state: FleetState) -> np.ndarray:
+        """The current force w of each episode in ``state``, N, (B, 2): the world's, varied by a fault model."""
+        if state.faults is None or not self.config.faults.varying_current:
+            return self.world.current
+        return faults.current_force(self.world.current, state.faults)
+
     def step(self, state: FleetState, velocity_command: np.ndarray) -> tuple[FleetState, StepRecord]:
         """Advance one guidance step with an NED velocity command (B, n, 2), m/s."""
         return self._advance(state, np.asarray(velocity_command, dtype=float), thrust=False)
@@ -275,11 +346,22 @@ class FleetSimulation:
         if command.shape != expected:
             raise ValueError(f"command has shape {command.shape}, expected {expected}")
         world = self.world
-        eta, nu, ctrl, tau_sq, min_ves, min_obs = self.backend.advance(state, command, thrust, world.current, world.obstacles)
+        fault_state = state.faults
+        current = self.current(state)
+        tau_limit = None if fault_state is None else fault_state.tau_limit
+        eta, nu, ctrl, tau_sq, min_ves, min_obs = self.backend.advance(
+            state, command, thrust, current, world.obstacles, tau_limit
+        )
         new_state = FleetState(
             time=state.time + self.config.simulation.guidance_dt, eta=eta, nu=nu, controller=ctrl, offsets=state.offsets,
-            formation_angle=state.formation_angle, assignment_time=state.assignment_time,
+            formation_angle=state.formation_angle, assignment_time=state.assignment_time, faults=fault_state,
         )  # fmt: skip
+        if fault_state is not None:
+            stepped = faults.step_faults(self.config, fault_state, eta, nu)
+            stepped, lost_now = faults.apply_events(self.config, stepped, new_state.time)
+            new_state = replace(new_state, faults=stepped)
+            if lost_now.any():  # the survivors re-form: a full assignment over their n - k slots
+                new_state = self.assign_slots(new_state, lost_now, full_search=True)
         n_ctrl = self.config.simulation.control_steps_per_guidance
         period = self.config.guidance.reassign_period
         if period > 0.0:

@@ -7,10 +7,14 @@ simulation, the backends, observations, reward and metrics).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .control import ControllerState
+
+if TYPE_CHECKING:
+    from .faults import FaultState
 
 __all__ = ["FleetState", "StepRecord"]
 
@@ -27,6 +31,10 @@ class FleetState:
         offsets: assigned formation offsets sigma_f,d from the barycenter, m, (B, n, 2).
         formation_angle: rotation of the formation template, rad, shape (B,).
         assignment_time: time of the last slot (re)assignment, s, shape (B,).
+        faults: the faults of the episodes (:class:`~usv_formation_env.faults.FaultState`),
+            None when the config's fault models are all off. With a lost vessel,
+            ``offsets`` are the survivors' slots from the survivors' barycenter (0 for
+            the lost vessels).
     """
 
     time: np.ndarray
@@ -36,6 +44,7 @@ class FleetState:
     offsets: np.ndarray
     formation_angle: np.ndarray
     assignment_time: np.ndarray
+    faults: FaultState | None = None
 
     @property
     def positions(self) -> np.ndarray:

@@ -170,7 +170,6 @@ from pettingzoo import ParallelEnv
 from ..batched import (
     ACTION_SIZE,
     INT_METRICS,
-    METRICS,
     BatchedFleetEnv,
     check_action_array,
     check_seed,
@@ -207,7 +206,7 @@ def parallel_env(
 def _episode_info(infos: Mapping[str, Any]) -> dict[str, Any]:
     """Episode 0 of the batched env's infos as plain Python numbers."""
     metrics = {}
-    for name in METRICS:
+    for name in infos["metrics"]:  # METRICS, then FAULT_METRICS with a fault model on
         value = infos["metrics"][name][0]
         metrics[name] = bool(value) if name == "success" else int(value) if name in INT_METRICS else float(value)
     terms = {name: float(infos["reward_terms"][name][0]) for name in REWARD_TERMS}
@@ -315,10 +314,11 @@ class UsvFormationEnv(ParallelEnv):
         eta = self._reset_options(options)
         obs = self.batch.reset(seed=seed, eta=None if eta is None else eta[None])
         self._reset_done = True
-        self.agents = self.possible_agents[:]
+        alive = self.batch.alive()[0]
+        self.agents = [a for a in self.possible_agents if alive[self._agent_index[a]]]
         if self.render_mode is not None:
             self._barycenter_trail = [self.fleet_state.positions[0].mean(axis=0)]
-        observations = dict(zip(self.possible_agents, obs[0]))
+        observations = {a: obs[0, self._agent_index[a]] for a in self.agents}
         info = _episode_info(self.batch.reset_infos)
         infos = {
             a: {"reward_terms": dict(info["reward_terms"]), "cost": 0.0, "metrics": dict(info["metrics"])} for a in self.agents
@@ -357,8 +357,8 @@ class UsvFormationEnv(ParallelEnv):
             raise RuntimeError("the episode is over (all agents are terminated or truncated): call reset() to start a new one")
         if not isinstance(actions, Mapping):
             raise ValueError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
-        # Fast path: exactly the live agents, each a float32 array of shape (2,) in the box.
-        if len(actions) == len(self.agents):
+        # Fast path: the whole fleet live and acting, each a float32 array of shape (2,) in the box.
+        if len(actions) == len(self.agents) == len(self.possible_agents):
             try:
                 values = [actions[a] for a in self.agents]
             except KeyError:
@@ -375,7 +375,7 @@ class UsvFormationEnv(ParallelEnv):
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"missing actions for agent(s) {missing}: every live agent acts at every step ({self.agents})")
-        out = np.empty((1, self.config.n_vessels, ACTION_SIZE), dtype=np.float32)
+        out = np.zeros((1, self.config.n_vessels, ACTION_SIZE), dtype=np.float32)  # a lost vessel's action: 0, unused
         for agent in self.agents:
             subject = f"action of {agent}"
             shape_text = f"{self._action_shape}, an array [a0, a1]"
@@ -388,15 +388,18 @@ class UsvFormationEnv(ParallelEnv):
         action = self._validate_actions(actions)
         obs, reward, terminated, truncated, batch_infos = self.batch.step_checked(action)
         live = self.agents
+        lost = batch_infos["dead"][0] if "dead" in batch_infos else np.zeros(len(self.possible_agents), dtype=bool)
         info = _episode_info(batch_infos)
-        observations = dict(zip(self.possible_agents, obs[0]))
+        observations = {a: obs[0, self._agent_index[a]] for a in live}
         rewards = dict.fromkeys(live, float(reward[0]))
-        terminations = dict.fromkeys(live, bool(terminated[0]))
+        terminations = {a: bool(terminated[0] or lost[self._agent_index[a]]) for a in live}
         truncations = dict.fromkeys(live, bool(truncated[0]))
         terms, cost, metrics = info["reward_terms"], info["cost"], info["metrics"]
         infos = {a: {"reward_terms": dict(terms), "cost": cost, "metrics": dict(metrics)} for a in live}
         if terminated[0] or truncated[0]:
             self.agents = []
+        elif lost.any():  # a lost vessel's agent terminates alone; the others go on
+            self.agents = [a for a in live if not lost[self._agent_index[a]]]
         if self.render_mode is not None:
             self._barycenter_trail.append(self.fleet_state.positions[0].mean(axis=0))
             if self.render_mode == "human":

@@ -13,7 +13,11 @@ episode then hold ``"terminal_observation"`` (the vessel's last observation),
 ``"TimeLimit.truncated"``, ``"episode_seed"``, ``"reward_terms"``, ``"cost"`` and
 ``"metrics"`` (the PettingZoo env's, of the last step); other slots' infos are empty
 (the per-step metrics of every episode are in ``venv.batch_infos``, arrays over
-episodes). ``seed(s)`` (or ``make_vec_env(seed=s)``) starts episode b from seed
+episodes). The slots stay fixed under faults: the slot of a lost vessel (see
+:mod:`usv_formation_env.faults`) keeps stepping until its episode ends, with a zero
+observation, a reward of 0 and its action ignored, and its infos hold ``"dead": True``
+(a trainer may drop those transitions); the team reward of the others scores the
+survivors. ``seed(s)`` (or ``make_vec_env(seed=s)``) starts episode b from seed
 ``s + b`` at the next reset, as ``parallel_env().reset(seed=s + b)`` does.
 
 Rendering is not supported (``render_mode`` None): render a PettingZoo env instead.
@@ -29,7 +33,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from ..batched import METRICS, BatchedFleetEnv, batched_env
+from ..batched import BatchedFleetEnv, batched_env
 from ..config import FleetConfig
 from ..reward import REWARD_TERMS
 from ..world import WorldSampler
@@ -126,14 +130,15 @@ class VesselSlotVecEnv(VecEnv):
         obs, rewards, terminated, truncated, infos = batch.step(actions)
         self.batch_infos = infos
         done = terminated | truncated
-        slot_infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        dead = infos["dead"].reshape(-1) if "dead" in infos else np.zeros(self.num_envs, dtype=bool)
+        slot_infos: list[dict[str, Any]] = [{"dead": True} if gone else {} for gone in dead]
         if done.any():
             final = infos["final_observation"]
             for b in np.flatnonzero(done):
                 terms = {name: float(infos["reward_terms"][name][b]) for name in REWARD_TERMS}
-                metrics = {name: infos["metrics"][name][b].item() for name in METRICS}
+                metrics = {name: value[b].item() for name, value in infos["metrics"].items()}
                 for i in range(n):
-                    slot_infos[b * n + i] = {
+                    slot_infos[b * n + i] |= {
                         "terminal_observation": final[b, i],
                         "TimeLimit.truncated": bool(truncated[b] and not terminated[b]),
                         "episode_seed": int(infos["episode_seed"][b]),
@@ -143,7 +148,7 @@ class VesselSlotVecEnv(VecEnv):
                     }
         return (
             obs.reshape(self.num_envs, -1),
-            np.repeat(rewards.astype(np.float32), n),
+            np.where(dead, np.float32(0.0), np.repeat(rewards.astype(np.float32), n)),
             np.repeat(done, n),
             slot_infos,
         )
