@@ -21,6 +21,10 @@ distributions are documented in :mod:`usv_formation_env.procedural`):
 corridor), ``narrow_channel`` (two walls forming a channel narrower than the formation)
 and ``random_current`` (``paper2006`` under a current of random direction and magnitude).
 
+Fault scenarios (:mod:`usv_formation_env.faults`, ``docs/faults.md``):
+``paper2006_vessel_loss`` (one vessel lost at 30 s; the 7 survivors re-form) and
+``funnel_faults`` (the ladder's ``funnel`` with every fault model drawn per episode).
+
 Each registered name is one :class:`Scenario`: the factory of its fixed config and,
 for a procedural scenario, its world sampler. The config that :func:`make_config`
 returns carries that sampler (``FleetConfig.world_sampler``; None for a fixed world),
@@ -44,6 +48,7 @@ from typing import Any
 
 from .config import (
     ConfigError,
+    FaultConfig,
     FleetConfig,
     PathConfig,
     SegmentObstacle,
@@ -56,6 +61,8 @@ from .world import WorldSampler
 
 __all__ = [
     "DEFAULT_SCENARIO",
+    "FAULT_SCENARIOS",
+    "FUNNEL_FAULTS",
     "LADDER",
     "LADDER_SCENARIOS",
     "OVERRIDE_KEYS",
@@ -295,6 +302,49 @@ def _narrow_channel_limited() -> FleetConfig:
 def _random_current_limited() -> FleetConfig:
     """``random_current`` with the ladder's limits."""
     return speed_limited(_random_current())
+
+
+# --------------------------------------------------------------------------- fault scenarios
+
+VESSEL_LOSS_TIME = 30.0
+"""When ``paper2006_vessel_loss`` loses its vessel, s: mid-transfer, before the funnel."""
+FUNNEL_FAULTS = FaultConfig(
+    loss_vessel="random",
+    loss_time=(20.0, 100.0),
+    loss_probability=0.5,
+    actuator_vessel="random",
+    actuator_time=(0.0, 100.0),
+    actuator_probability=0.5,
+    surge_limit_fraction=0.5,
+    yaw_limit_fraction=0.5,
+    position_noise=0.5,
+    velocity_noise=0.05,
+    neighbour_delay_steps=2,
+    neighbour_drop_probability=0.1,
+    current_magnitude_std=5.0,
+    current_direction_std=0.2,
+    current_time_constant=60.0,
+)
+"""The faults of ``funnel_faults``, drawn per episode: half the episodes lose a random vessel at a random time in
+20-100 s, half see a random vessel's thrust and yaw moment limits halved at a random time in 0-100 s; every episode
+has 0.5 m / 0.05 m/s sensing noise, neighbour information 2 guidance steps (0.2 s) late with 10 % of the updates
+dropped, and a current varying by 5 N (16 %) in magnitude and 0.2 rad in direction over about a minute."""
+
+
+@register_scenario("paper2006_vessel_loss")
+def _paper2006_vessel_loss() -> FleetConfig:
+    """``paper2006`` with vessel 0 (whose slot varies with the seed) lost at :data:`VESSEL_LOSS_TIME`."""
+    return dataclasses.replace(_paper2006(), faults=FaultConfig(loss_vessel=0, loss_time=VESSEL_LOSS_TIME))
+
+
+@register_scenario("funnel_faults")
+def _funnel_faults() -> FleetConfig:
+    """The ladder's ``funnel`` with every fault model on, drawn per episode (:data:`FUNNEL_FAULTS`)."""
+    return dataclasses.replace(_funnel(), faults=FUNNEL_FAULTS)
+
+
+FAULT_SCENARIOS = ("paper2006_vessel_loss", "funnel_faults")
+"""The registered scenarios with fault models on."""
 
 
 LADDER = ("open_water", "transit", "funnel", "dead_end")
