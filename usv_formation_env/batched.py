@@ -61,6 +61,11 @@ restarted: its row of ``obs`` is the first observation of the next episode, and
 one (rows of unfinished episodes equal ``obs``); ``infos["done"]`` marks the rows, and
 ``reset_infos`` holds the initial metrics of the new episodes in those rows.
 
+With a fault model on (``config.faults``, :mod:`usv_formation_env.faults`) the slots stay
+fixed: ``infos["dead"]`` (B, n) bool marks the vessels lost, whose observation rows are
+zero and whose actions are ignored (their actuators give nothing); the reward scores the
+survivors, and ``infos["metrics"]`` also holds :data:`FAULT_METRICS` (``survivors``).
+
 Seeding
 -------
 ``reset(seed=s)`` starts episode b from seed ``s + b`` (or ``seed[b]`` for a sequence of

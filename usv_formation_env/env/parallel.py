@@ -148,6 +148,12 @@ contact, because every reward term is a penalty and termination would let a lear
 its penalties short by crashing. After the last step ``agents`` is empty; ``step``
 then raises until ``reset``.
 
+Under a vessel-loss fault (``config.faults``, :mod:`usv_formation_env.faults`) the lost
+vessel's agent alone is terminated in the step of its loss and leaves ``agents``; the
+others go on, scored as the survivors (a vessel lost at t = 0 is no agent after
+``reset``). With any fault model on, ``metrics`` also holds ``survivors``, the number of
+vessels not lost.
+
 Seeding
 -------
 ``reset(seed=s)`` draws the initial poses (and a sampled world) from s exactly as
