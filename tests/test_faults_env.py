@@ -98,3 +98,17 @@ def test_sb3_slots_of_a_lost_vessel_are_marked_and_get_no_reward() -> None:
     assert dead == [1, 9]
     assert np.all(rewards[dead] == 0.0) and np.all(rewards[[0, 2, 8]] != 0.0)
     assert np.all(obs[dead] == 0.0)
+
+
+def test_the_centralized_env_keeps_a_lost_vessels_block() -> None:
+    pytest.importorskip("gymnasium")
+    from usv_formation_env.env.centralized import CentralizedEnv
+
+    env = CentralizedEnv(config=_early_loss("paper2006", loss_time=0.2, loss_vessel=2))
+    obs, _ = env.reset(seed=0)
+    width = obs.size // 8
+    for _ in range(3):
+        obs, reward, terminated, truncated, info = env.step(np.zeros(16, dtype=np.float32))
+    assert np.all(obs[2 * width : 3 * width] == 0.0) and np.any(obs[3 * width : 4 * width] != 0.0)
+    assert not terminated and not truncated and np.isfinite(reward)
+    assert info["metrics"]["survivors"] == 7

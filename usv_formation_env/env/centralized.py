@@ -12,6 +12,10 @@ single-agent libraries:
 - reward: the team reward; terminated / truncated: those of the fleet; info: the
   ``reward_terms``, ``cost`` and ``metrics`` of the parallel env.
 
+Under a vessel loss (:mod:`usv_formation_env.faults`) the blocks stay fixed: a lost
+vessel's observation block is zero and its action block is ignored; the episode ends
+when the fleet's does.
+
 Arguments and defaults are those of :func:`usv_formation_env.env.parallel_env` (scenario
 ``paper2006``; ``config=make_config(name)`` of a procedural scenario draws the worlds
 ``scenario=name`` draws)::
@@ -51,9 +55,11 @@ class CentralizedEnv(gymnasium.Env):
             np.concatenate([s.low for s in obs_spaces]), np.concatenate([s.high for s in obs_spaces]), dtype=np.float32
         )
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2 * len(agents),), dtype=np.float32)
+        self._lost_block = np.zeros(obs_spaces[0].shape, dtype=np.float32)
 
     def _join(self, observations: dict[str, np.ndarray]) -> np.ndarray:
-        return np.concatenate([observations[a] for a in self.agent_order])
+        """The blocks in agent order; a lost vessel's (no longer an agent) is zero."""
+        return np.concatenate([observations[a] if a in observations else self._lost_block for a in self.agent_order])
 
     def split_action(self, action: Any) -> dict[str, Any]:
         """The per-agent actions of a joint action (checks the joint shape only)."""
@@ -63,7 +69,8 @@ class CentralizedEnv(gymnasium.Env):
                 f"joint action has shape {arr.shape}: expected {self.action_space.shape}, "
                 f"the {len(self.agent_order)} vessels' [a0, a1] concatenated in agent order"
             )
-        return {a: arr[2 * i : 2 * i + 2] for i, a in enumerate(self.agent_order)}
+        live = set(self.parallel_env.agents) if self.parallel_env.agents else set(self.agent_order)
+        return {a: arr[2 * i : 2 * i + 2] for i, a in enumerate(self.agent_order) if a in live}
 
     def join_actions(self, actions: dict[str, Any]) -> np.ndarray:
         """The joint action of per-agent actions (e.g. of a baseline policy), float32 (2 n,)."""
@@ -81,8 +88,10 @@ class CentralizedEnv(gymnasium.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         observations, rewards, terminations, truncations, infos = self.parallel_env.step(self.split_action(action))
-        first = self.agent_order[0]
-        return self._join(observations), rewards[first], terminations[first], truncations[first], self._info(infos)
+        over = not self.parallel_env.agents  # the fleet's episode ended (a lost vessel's agent ends alone)
+        terminated = over and all(terminations.values())
+        truncated = over and any(truncations.values())
+        return self._join(observations), next(iter(rewards.values())), terminated, truncated, self._info(infos)
 
     def render(self) -> np.ndarray | None:
         return self.parallel_env.render()
