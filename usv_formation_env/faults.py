@@ -53,6 +53,7 @@ import numpy as np
 from .config import FaultConfig, FleetConfig
 from .guidance.nsb import GuidanceOutput, ObstacleTasks
 from .obstacles import ObstacleField
+from .state import FleetState
 
 __all__ = [
     "FAULT_STREAM",
@@ -333,7 +334,7 @@ class FleetView:
         alive: (B, n) bool.
     """
 
-    state: object
+    state: FleetState
     sigma_bd: np.ndarray
     sigma_dot_bd: np.ndarray
     field: ObstacleField
@@ -370,7 +371,9 @@ class FleetView:
         )
 
 
-def fleet_view(state, faults: FaultConfig, sigma_bd: np.ndarray, sigma_dot_bd: np.ndarray, field: ObstacleField) -> FleetView:
+def fleet_view(
+    state: FleetState, faults: FaultConfig, sigma_bd: np.ndarray, sigma_dot_bd: np.ndarray, field: ObstacleField
+) -> FleetView:
     """The :class:`FleetView` of a fleet state with faults (``state.faults`` not None)."""
     fault_state: FaultState = state.faults
     alive = fault_state.alive

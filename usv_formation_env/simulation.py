@@ -91,6 +91,7 @@ class FleetSimulation:
         self._inverse_guidance_dt = 1.0 / config.simulation.guidance_dt
         self.faults_active = config.faults.active
         """Some fault model is on: the states carry a :class:`~usv_formation_env.faults.FaultState`."""
+        self._limits_actuators = config.faults.vessel_loss or config.faults.actuator_degradation
 
     # ----------------------------------------------------------------- reset
     def sample_initial_poses(self, seeds: Sequence[int | None], episodes: Sequence[int] | None = None) -> np.ndarray:
@@ -348,7 +349,7 @@ class FleetSimulation:
         world = self.world
         fault_state = state.faults
         current = self.current(state)
-        tau_limit = None if fault_state is None else fault_state.tau_limit
+        tau_limit = fault_state.tau_limit if self._limits_actuators else None
         eta, nu, ctrl, tau_sq, min_ves, min_obs = self.backend.advance(
             state, command, thrust, current, world.obstacles, tau_limit
         )
