@@ -89,7 +89,8 @@ def test_parallel_advance_loop_compiles_to_simd_without_libm_calls():
     loop(
         f((batch, n, 3)), f((batch, n, 3)), f((batch, n)), f((batch, n)), f((batch, n)), f((batch, n, 2)), False,
         f(kernels.NUM_COEFFICIENTS), f(kernels.NUM_GAINS), f((batch, 2)), f((batch, 1, 1, 2, 2)), f((batch, 1)),
-        b((batch, 1), dtype=bool), 1, 1, 0.01, 0.01, f((batch, n, 2)), f((batch, n, n)), f((batch, n, 1)),
+        b((batch, 1), dtype=bool), 1, 1, 0.01, 0.01, False, f((0, 0, 2)), f((batch, n, 2)), f((batch, n, n)),
+        f((batch, n, 1)),
     )  # fmt: skip
     ir = loop.inspect_llvm(loop.signatures[0])
     declared = set(re.findall(r"declare [^@]*@([\w.]+)", ir))
