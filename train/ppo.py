@@ -266,7 +266,7 @@ def parse_args(
     for name, by_mode in args_type.MODE_DEFAULTS.items():
         if getattr(args, name) in (None, ("auto",)):
             setattr(args, name, by_mode[args.action_mode])
-    if args.curriculum:
+    if getattr(args, "curriculum", ()):  # a recipe without stages (train/rllib.py) has no such field
         try:
             args.scenario = curriculum_stages(args)[-1][0]
         except ValueError as error:

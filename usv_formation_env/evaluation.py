@@ -59,7 +59,9 @@ Resolved by name through a registry: ``nsb`` (:class:`baselines.NSBPolicy`),
 for the stable-baselines3 models of the ``train/`` recipes: ``ppo:PATH``
 (:class:`baselines.ppo.PPOPolicy`), ``sac:PATH`` (:class:`baselines.sac.SACPolicy`) and
 ``ppo_centralized:PATH`` (:class:`baselines.centralized.CentralizedPPOPolicy`, the fleet's
-joint observation), each failing with a clear error where torch is missing. A loader
+joint observation), and ``rllib:PATH`` for the RLlib modules of ``train/rllib.py``
+(:class:`baselines.rllib.RLlibPolicy`), each failing with a clear error where torch (or
+ray) is missing. A loader
 registers with::
 
     from usv_formation_env.evaluation import register_policy
@@ -260,6 +262,12 @@ def _register_builtin_policies() -> None:
         saved_model("ppo_centralized", "baselines.centralized", "SavedPPO", "CentralizedPPOPolicy", "train/ppo_centralized.py"),
         prefix=True,
         help="a centralised PPO model of train/ppo_centralized.py (the fleet's joint observation): ppo_centralized:RUN_DIR",
+    )
+    register_policy(
+        "rllib",
+        saved_model("rllib", "baselines.rllib", "SavedRLlib", "RLlibPolicy", "train/rllib.py"),
+        prefix=True,
+        help="an RLlib PPO module of train/rllib.py (rllib extra): rllib:RUN_DIR or rllib:CHECKPOINT_DIR",
     )
 
 
