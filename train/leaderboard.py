@@ -123,6 +123,16 @@ class Args:
     quick: bool = option(
         False, "a tiny grid for CI (QUICK's values as defaults): 1 scenario, 2 learners, 2 seeds, seconds per cell"
     )
+    ray: bool = option(
+        False,
+        "run the cells to compute as Ray Tune trials, one per cell, on a local Ray cluster or the one at --address "
+        "(rllib extra); the report is the same",
+    )
+    address: str | None = option(None, "with --ray: the address of a running Ray cluster (default: start a local one)")
+    cpus_per_trial: float = option(
+        1.0, "with --ray: CPUs each trial reserves (a recipe's training with --torch-threads 1 and its evaluation use one)"
+    )
+    max_failures: int = option(1, "with --ray: times a failed trial is retried (it resumes from its last checkpoint)")
     recipe_flags: tuple[str, ...] = option((), "the flags after --, added to every recipe's command line")
 
 
@@ -197,6 +207,10 @@ def check_args(args: Args) -> None:
         raise ValueError(f"--eval-seed={args.eval_seed} is invalid: must be >= 0")
     if args.max_time is not None and args.max_time <= 0:
         raise ValueError(f"--max-time={args.max_time} is invalid: must be > 0 s")
+    if args.cpus_per_trial <= 0 or args.max_failures < 0:
+        raise ValueError(f"--cpus-per-trial={args.cpus_per_trial:g} must be > 0 and --max-failures={args.max_failures} >= 0")
+    if args.address is not None and not args.ray:
+        raise ValueError(f"--address={args.address!r} needs --ray (the local path runs no Ray)")
 
 
 def eval_seeds(args: Args) -> list[int]:
@@ -812,11 +826,11 @@ def _duration(seconds: float) -> str:
     return f"{seconds / 60:.1f} min" if seconds >= 90 else f"{seconds:.0f} s"
 
 
-def run_grid(args: Args) -> tuple[dict[str, dict[str, Any]], list[str]]:
-    """Train and evaluate the selected cells, reuse the finished ones: (records of the finished cells, failed cell names).
+def plan_grid(args: Args) -> tuple[list[Cell], dict[str, str], dict[str, dict[str, Any]]]:
+    """(the cells to compute, every cell's :func:`cell_state`, the records of the evaluated cells).
 
-    Prints a line per computed cell with the estimated time left (the mean training time of
-    the cells trained so far in this run, times the cells left to train).
+    A cell is computed if it is selected (``--cells``) and trained but not evaluated, or
+    neither and ``--train`` is on; an evaluated cell is reused (:func:`load_cell`).
     """
     out = Path(args.out)
     cells = grid_cells(args)
@@ -825,8 +839,19 @@ def run_grid(args: Args) -> tuple[dict[str, dict[str, Any]], list[str]]:
     todo = [
         c for c in cells if c.name in selected and (states[c.name] == "trained" or (states[c.name] != "evaluated" and args.train))
     ]
-    to_train = sum(states[c.name] != "trained" for c in todo)
     records = {c.name: load_cell(args, c, out / "cells" / c.name) for c in cells if states[c.name] == "evaluated"}
+    return todo, states, records
+
+
+def run_grid(args: Args) -> tuple[dict[str, dict[str, Any]], list[str]]:
+    """Train and evaluate the selected cells, reuse the finished ones: (records of the finished cells, failed cell names).
+
+    Prints a line per computed cell with the estimated time left (the mean training time of
+    the cells trained so far in this run, times the cells left to train).
+    """
+    out = Path(args.out)
+    todo, states, records = plan_grid(args)
+    to_train = sum(states[c.name] != "trained" for c in todo)
     failed: list[str] = []
     trained_seconds: list[float] = []
     for position, cell in enumerate(todo, start=1):
@@ -859,6 +884,93 @@ def run_grid(args: Args) -> tuple[dict[str, dict[str, Any]], list[str]]:
     return records, failed
 
 
+def compute_cell(args: Args, cell: Cell) -> tuple[dict[str, Any], float | None]:
+    """Train the cell unless its training finished (resuming an interrupted one), then evaluate it: (its record, the
+    training's wall time in s or None)."""
+    directory = Path(args.out) / "cells" / cell.name
+    seconds = None if cell_state(directory) == "trained" else train_cell(args, cell, directory)
+    return evaluate_cell(args, cell, directory, seconds), seconds
+
+
+def _cell_trial(config: Mapping[str, Any], args: Args) -> None:
+    """A Ray Tune trial: compute the cell ``config["cell"]`` of the grid ``args`` and report its mean return."""
+    from ray import tune
+
+    try:
+        import torch
+
+        torch.set_num_threads(args.torch_threads)
+    except ImportError:
+        pass
+    cell = next(c for c in grid_cells(args) if c.name == config["cell"])
+    record, seconds = compute_cell(args, cell)
+    tune.report({"mean_return": _episode_means(record["episodes"])["mean_return"], "train_seconds": seconds or 0.0})
+
+
+def start_ray(address: str | None, num_cpus: float | None = None) -> None:
+    """Attach to the Ray cluster at ``address``, or start a local one on this machine's loopback address."""
+    import ray
+
+    if address is not None:
+        ray.init(address=address, log_to_driver=False)
+        return
+    os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # every node on 127.0.0.1
+    ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+
+
+def run_grid_ray(args: Args) -> tuple[dict[str, dict[str, Any]], list[str]]:
+    """:func:`run_grid` with the cells to compute as Ray Tune trials: (records of the finished cells, failed cell names).
+
+    One trial per cell, each reserving ``--cpus-per-trial`` CPUs; a failed trial is run
+    again up to ``--max-failures`` times (its recipe resumes from its last checkpoint); the
+    finished cells are reused as in the local path. Every trial writes into ``OUT/cells``,
+    which must therefore be one directory for every node (one machine, or a shared
+    filesystem); Tune's own records go to ``OUT/ray``.
+    """
+    import ray
+    from ray import tune
+
+    args = dataclasses.replace(args, out=str(Path(args.out).resolve()))  # trials run in directories of their own
+    todo, _, records = plan_grid(args)
+    failed: list[str] = []
+    if not todo:
+        return records, failed
+    start_ray(args.address)
+    try:
+        cpus = ray.cluster_resources().get("CPU", 0.0)
+        print(
+            f"Ray: {len(todo)} trials of {args.cpus_per_trial:g} CPU each on a cluster of {cpus:g} CPUs "
+            f"({len(ray.nodes())} nodes), each retried up to {args.max_failures} times",
+            file=sys.stderr,
+            flush=True,
+        )
+        trainable = tune.with_resources(tune.with_parameters(_cell_trial, args=args), {"cpu": args.cpus_per_trial})
+        tuner = tune.Tuner(
+            trainable,
+            param_space={"cell": tune.grid_search([c.name for c in todo])},
+            run_config=tune.RunConfig(
+                name="leaderboard",
+                storage_path=str(Path(args.out) / "ray"),
+                failure_config=tune.FailureConfig(max_failures=args.max_failures),
+                verbose=1,
+            ),
+        )
+        results = tuner.fit()
+    finally:
+        ray.shutdown()
+    errors = {result.config["cell"]: result.error for result in results if result.error is not None}
+    for cell in todo:
+        directory = Path(args.out) / "cells" / cell.name
+        if cell.name in errors or cell_state(directory) != "evaluated":
+            print(f"{cell.name}: FAILED: {errors.get(cell.name, 'no cell.json')}", file=sys.stderr, flush=True)
+            failed.append(cell.name)
+            continue
+        records[cell.name] = load_cell(args, cell, directory)
+        means = _episode_means(records[cell.name]["episodes"])
+        print(f"{cell.name}: mean return {means['mean_return']:.1f}", file=sys.stderr, flush=True)
+    return records, failed
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Compute the selected cells of the grid and write the report over every finished cell (see the module docstring)."""
     args = parse_args(argv)
@@ -871,7 +983,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     try:
-        records, failed = run_grid(args)
+        records, failed = (run_grid_ray if args.ray else run_grid)(args)
     except ValueError as error:  # a --cells pattern that matches nothing, a cell computed with other settings
         raise SystemExit(f"python -m train.leaderboard: {error}") from None
     scripted = {scenario: scripted_results(args, scenario, out) for scenario in args.scenarios}
