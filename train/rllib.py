@@ -153,7 +153,14 @@ class FleetMultiAgentEnv(MultiAgentEnv):
     ``{"metrics": {...}}`` (the env's running metrics); all end together
     (``"__all__"``). ``reset(seed=s)`` starts the episode of seed s; ``reset()`` the next
     seed of the generator seeded by the last seed, skipping ``exclude_seeds``.
+
+    Built by RLlib (``env_config`` an ``EnvContext``), the env of env runner k offsets
+    every seed by ``k * RUNNER_SEED_STRIDE``: RLlib seeds the i-th env of runner k with
+    ``seed + k + i``, so runner k's env i + 1 and runner k + 1's env i would otherwise
+    play the same episodes.
     """
+
+    RUNNER_SEED_STRIDE: ClassVar[int] = 1_000_003
 
     def __init__(self, env_config: Mapping[str, Any] | None = None) -> None:
         import usv_formation_env as usv
@@ -163,6 +170,7 @@ class FleetMultiAgentEnv(MultiAgentEnv):
         config = scenario_config(
             settings.get("scenario", "paper2006"), dict(settings.get("overrides", {})), settings.get("settings", ())
         )
+        self.seed_offset = int(getattr(env_config, "worker_index", 0)) * self.RUNNER_SEED_STRIDE
         self.batch = usv.batched_env(
             config=config,
             num_envs=1,
@@ -187,7 +195,7 @@ class FleetMultiAgentEnv(MultiAgentEnv):
         return dict.fromkeys(self.possible_agents, info)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
-        observations = self.batch.reset(seed=seed)
+        observations = self.batch.reset(seed=None if seed is None else seed + self.seed_offset)
         self.agents = list(self.possible_agents)
         return self._observations(observations), self._infos(self.batch.reset_infos)
 
@@ -398,14 +406,17 @@ def evaluate_module(module: Any, args: Args, seeds: Sequence[int], fields: Seque
     overrides = scenario_overrides(args, evaluation=True)
     rows = []
     for scenario in args.eval_scenarios:
-        stats = summarize(run_episodes(act, scenario, args.action_mode, seeds, overrides, args.set))
-        nsb = summarize(run_episodes(None, scenario, args.action_mode, seeds, overrides, args.set))
+        learned = run_episodes(act, scenario, args.action_mode, seeds, overrides, args.set)
+        reference = run_episodes(None, scenario, args.action_mode, seeds, overrides, args.set)
+        stats, nsb = summarize(learned), summarize(reference)
         rows.append(
             {"scenario": scenario, **stats, "nsb_mean_return": nsb["mean_return"], "nsb_mean_collisions": nsb["mean_collisions"]}
         )
+        hits = [sum(e["collisions"] > 0 for e in episodes) for episodes in (learned, reference)]
         print(
-            f"[eval] {scenario}: return {stats['mean_return']:.2f} (NSB {nsb['mean_return']:.2f}), "
-            f"collisions {stats['mean_collisions']:.2f} (NSB {nsb['mean_collisions']:.2f})",
+            f"[eval] {scenario}, {len(seeds)} episodes: return {stats['mean_return']:.2f} (NSB {nsb['mean_return']:.2f}), "
+            f"collisions {stats['mean_collisions']:.2f} (NSB {nsb['mean_collisions']:.2f}), episodes with a collision "
+            f"{hits[0]} (NSB {hits[1]})",
             file=sys.stderr,
             flush=True,
         )
@@ -448,7 +459,7 @@ def train(args: Args) -> int:
             algo.restore_from_path(str(checkpoint))
             print(f"resuming {run_dir} from {checkpoint.name} ({progress['agent_steps']} agent-steps)", file=sys.stderr)
         eval_csv = run_dir / "evaluations.csv"
-        start, trained, wall_offset = time.perf_counter(), 0, progress["wall_time_s"]
+        start, trained, sampling, wall_offset = time.perf_counter(), 0, 0.0, progress["wall_time_s"]
 
         def wall() -> float:
             return wall_offset + time.perf_counter() - start
@@ -470,6 +481,7 @@ def train(args: Args) -> int:
             results = algo.train()
             runners = results.get("env_runners", {})
             env_steps = int(runners.get("num_env_steps_sampled", 0))
+            sampling += float(results.get("timers", {}).get("env_runner_sampling_timer", 0.0))
             progress["iteration"] += 1
             progress["agent_steps"] += env_steps * n_vessels
             trained += env_steps * n_vessels
@@ -479,7 +491,7 @@ def train(args: Args) -> int:
                 usv = runners.get("usv", {})
                 print(
                     f"[iter {progress['iteration']}] {progress['agent_steps']} agent-steps, {trained / (time.perf_counter() - start):.0f} "
-                    f"agent-steps/s; episodes: return {usv.get('return', float('nan')):.2f}, "
+                    f"agent-steps/s ({trained / n_vessels / max(sampling, 1e-9):.0f} env-steps/s sampling); episodes: return {usv.get('return', float('nan')):.2f}, "
                     f"collisions {usv.get('collisions', float('nan')):.2f}, formation error {usv.get('formation_error_m', float('nan')):.2f} m, "
                     f"barycenter error {usv.get('barycenter_error_m', float('nan')):.2f} m, success {usv.get('success', float('nan')):.2f}",
                     file=sys.stderr,
@@ -498,6 +510,9 @@ def train(args: Args) -> int:
         summary = {
             "env": env_alone,
             "training_agent_steps_per_s": trained / elapsed if elapsed > 0 else None,
+            "training_env_steps_per_s": trained / n_vessels / elapsed if elapsed > 0 else None,
+            "sampling_seconds": sampling,
+            "sampling_env_steps_per_s": trained / n_vessels / sampling if sampling > 0 else None,
             "num_timesteps": int(progress["agent_steps"]),
             "wall_time_s": wall(),
             "num_env_runners": args.num_env_runners,

@@ -54,6 +54,18 @@ def test_the_env_never_runs_an_excluded_seed_and_shows_the_chosen_fields():
     assert obs["usv_0"].shape == (3,) and env.observation_spaces["usv_0"].shape == (3,)
 
 
+def test_env_runners_play_apart_episodes():
+    from ray.rllib.env.env_context import EnvContext
+
+    # RLlib seeds env i of runner k with seed + k + i: runner 1's env 1 and runner 2's env 0 both get seed + 2
+    first = FleetMultiAgentEnv(EnvContext({"scenario": "open_water"}, worker_index=1))
+    second = FleetMultiAgentEnv(EnvContext({"scenario": "open_water"}, worker_index=2))
+    first.reset(seed=2)
+    second.reset(seed=2)
+    assert int(first.batch.episode_seeds[0]) == 2 + FleetMultiAgentEnv.RUNNER_SEED_STRIDE
+    assert int(second.batch.episode_seeds[0]) == 2 + 2 * FleetMultiAgentEnv.RUNNER_SEED_STRIDE
+
+
 @pytest.mark.parametrize("mode", ["residual", "velocity"])
 def test_the_residual_module_starts_at_nsb(mode):
     import torch
