@@ -135,7 +135,10 @@ class Args:
     run_dir: str | None = option(None, "default: runs/rllib_{scenario}__{action_mode}__seed{seed}")
     resume: bool = option(False, "continue the run in --run-dir from its newest checkpoint")
     progress_bar: bool = option(True, "a progress line per training iteration on stderr")
-    torch_threads: int = option(1, "torch intra-op threads of the driver (learner) and of every env runner")
+    max_wall_time: float | None = option(
+        None, "stop at the first iteration that ends past this training wall time, s (evaluations included; default: none)"
+    )
+    torch_threads: int = option(1, "torch intra-op threads of the driver (the learner; Ray gives each env runner one)")
     throughput_seconds: float = option(3.0, "how long to time the env alone before training (throughput.json; 0: not timed)")
 
 
@@ -346,7 +349,9 @@ def newest_checkpoint(run_dir: Path) -> Path | None:
     return max(found, key=lambda p: int(p.name.removeprefix("iter_")), default=None)
 
 
-RESUME_OVERRIDES = ("total_timesteps", "resume", "progress_bar", "eval_freq", "checkpoint_freq", "address", "num_env_runners")
+RESUME_OVERRIDES = (
+    "total_timesteps", "max_wall_time", "resume", "progress_bar", "eval_freq", "checkpoint_freq", "address", "num_env_runners",
+)  # fmt: skip
 """Arguments a resumed run takes from its command line; all others come from the run's ``args.json``."""
 
 
@@ -423,6 +428,23 @@ def evaluate_module(module: Any, args: Args, seeds: Sequence[int], fields: Seque
     return rows
 
 
+def progress_line(
+    progress: Mapping[str, Any], agent_steps_per_s: float, sampling_env_steps_per_s: float, runners: Mapping[str, Any]
+) -> str:
+    """The line printed after a training iteration: steps, throughput and the episode metrics of :class:`EpisodeMetrics`."""
+    usv = runners.get("usv", {})
+
+    def value(name: str, digits: int = 2) -> str:
+        return f"{usv[name]:.{digits}f}" if name in usv else "-"
+
+    return (
+        f"[iter {progress['iteration']}] {progress['agent_steps']} agent-steps, {agent_steps_per_s:.0f} agent-steps/s "
+        f"({sampling_env_steps_per_s:.0f} env-steps/s sampling); episodes: return {value('return')}, collisions "
+        f"{value('collisions')} (episodes with one {value('collision_episode')}), formation error {value('formation_error_m')} m, "
+        f"barycenter error {value('barycenter_error_m')} m, success {value('success')}"
+    )
+
+
 def train(args: Args) -> int:
     """Train (or resume) the run of ``args`` into ``args.run_dir``; see the module docstring."""
     import ray
@@ -477,7 +499,7 @@ def train(args: Args) -> int:
 
         if checkpoint is None:
             evaluate()
-        while progress["agent_steps"] < args.total_timesteps:
+        while progress["agent_steps"] < args.total_timesteps and (args.max_wall_time is None or wall() < args.max_wall_time):
             results = algo.train()
             runners = results.get("env_runners", {})
             env_steps = int(runners.get("num_env_steps_sampled", 0))
@@ -488,12 +510,10 @@ def train(args: Args) -> int:
             for name, value in _flat_scalars(results).items():
                 writer.add_scalar(name, value, progress["agent_steps"])
             if args.progress_bar:
-                usv = runners.get("usv", {})
                 print(
-                    f"[iter {progress['iteration']}] {progress['agent_steps']} agent-steps, {trained / (time.perf_counter() - start):.0f} "
-                    f"agent-steps/s ({trained / n_vessels / max(sampling, 1e-9):.0f} env-steps/s sampling); episodes: return {usv.get('return', float('nan')):.2f}, "
-                    f"collisions {usv.get('collisions', float('nan')):.2f}, formation error {usv.get('formation_error_m', float('nan')):.2f} m, "
-                    f"barycenter error {usv.get('barycenter_error_m', float('nan')):.2f} m, success {usv.get('success', float('nan')):.2f}",
+                    progress_line(
+                        progress, trained / (time.perf_counter() - start), trained / n_vessels / max(sampling, 1e-9), runners
+                    ),
                     file=sys.stderr,
                     flush=True,
                 )
