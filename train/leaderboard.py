@@ -56,6 +56,12 @@ Usage::
         --budget 1000000 --out runs/leaderboard
     python -m train.leaderboard ... --cells 'open_water__*' '*__seed2'         # a part of the grid
     python -m train.leaderboard ... -- --num-envs 16                          # flags after -- go to every recipe
+    python -m train.leaderboard ... --ray [--address HOST:PORT]                # the cells as Ray Tune trials (rllib extra)
+
+With ``--ray`` (:func:`run_grid_ray`, docs/scale-out.md) the cells to compute run as Ray Tune
+trials, one per cell with ``--cpus-per-trial`` CPUs, on a local Ray instance or the cluster
+at ``--address``; a failed trial is retried ``--max-failures`` times and the report is the
+same. Without it nothing imports Ray.
 """
 
 from __future__ import annotations

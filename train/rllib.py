@@ -27,7 +27,9 @@ A run directory (default ``runs/rllib_{scenario}__{action_mode}__seed{seed}``) h
 ``--resume`` continues from the newest), ``tb/`` (TensorBoard: every scalar of RLlib's
 results, the episodes' metrics among them), ``evaluations.csv`` (deterministic held-out
 evaluations with NSB on the same seeds, :data:`train.ppo.EVAL_COLUMNS`),
-``throughput.json`` and, at the end, the checkpoint ``final/``, which
+``throughput.json`` (``training_agent_steps_per_s`` and ``training_env_steps_per_s`` over
+the training wall time, evaluations included, ``eval_seconds``, ``sampling_env_steps_per_s``
+from RLlib's sampling timer, ``env``: the env alone) and, at the end, the checkpoint ``final/``, which
 ``usv-formation evaluate --policy rllib:RUN_DIR`` loads (:mod:`baselines.rllib`).
 
 The episodes' metrics of our infos (collisions, collision episodes, formation and
@@ -488,8 +490,13 @@ def train(args: Args) -> int:
 
         last_eval = last_checkpoint = progress["agent_steps"]
 
+        eval_seconds = 0.0
+
         def evaluate() -> None:
+            nonlocal eval_seconds
+            began = time.perf_counter()
             rows = evaluate_module(algo.get_module(MODULE_ID), args, eval_seeds, fields)
+            eval_seconds += time.perf_counter() - began
             stamp = {"timesteps": progress["agent_steps"], "wall_time_s": round(wall(), 1)}
             append_evaluations(eval_csv, [stamp | row for row in rows])
 
@@ -531,6 +538,7 @@ def train(args: Args) -> int:
             "env": env_alone,
             "training_agent_steps_per_s": trained / elapsed if elapsed > 0 else None,
             "training_env_steps_per_s": trained / n_vessels / elapsed if elapsed > 0 else None,
+            "eval_seconds": eval_seconds,
             "sampling_seconds": sampling,
             "sampling_env_steps_per_s": trained / n_vessels / sampling if sampling > 0 else None,
             "num_timesteps": int(progress["agent_steps"]),

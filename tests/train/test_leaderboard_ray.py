@@ -99,3 +99,9 @@ def test_address_without_ray_is_refused(capsys):
     with pytest.raises(SystemExit):
         leaderboard.parse_args(["--quick", "--address", "127.0.0.1:6379"])
     assert "--address='127.0.0.1:6379' needs --ray" in capsys.readouterr().err
+
+
+def test_the_local_path_imports_no_ray():
+    code = "import sys; from train import leaderboard; leaderboard.parse_args(['--quick']); print('ray' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
