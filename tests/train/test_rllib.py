@@ -127,3 +127,18 @@ def test_a_tiny_run_checkpoints_resumes_and_evaluates_through_the_cli(tmp_path):
     scored = json.loads(report.read_text())["policies"][f"rllib:{run_dir}"]
     # the reloaded checkpoint, through the PettingZoo env, is the policy the run evaluated last on the same seeds
     assert scored["return"]["mean"] == pytest.approx(float(rows[-1]["mean_return"]), rel=1e-6)
+
+
+def test_a_path_without_a_checkpoint_is_refused_by_evaluate(tmp_path):
+    from usv_formation_env.config import ConfigError
+    from usv_formation_env.evaluation import load_policy
+
+    with pytest.raises(ConfigError, match=r"no RLlib checkpoint at .*: pass a run directory of train/rllib\.py"):
+        load_policy(f"rllib:{tmp_path}", lambda mode: usv.parallel_env(scenario="open_water", action_mode=mode))
+
+
+def test_the_default_run_directory_and_the_mode_defaults():
+    args = parse(["--scenario", "funnel", "--action-mode", "velocity", "--seed", "2"])
+    assert args.run_dir == "runs/rllib_funnel__velocity__seed2"
+    assert (args.log_std_init, args.policy_fields) == (-0.5, ("all",))
+    assert (parse([]).log_std_init, parse([]).policy_fields) == (-1.5, ("fleet",))
