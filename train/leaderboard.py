@@ -899,7 +899,8 @@ def compute_cell(args: Args, cell: Cell) -> tuple[dict[str, Any], float | None]:
 
 
 def _cell_trial(config: Mapping[str, Any], args: Args) -> None:
-    """A Ray Tune trial: compute the cell ``config["cell"]`` of the grid ``args`` and report its mean return."""
+    """A Ray Tune trial: compute the cell ``config["cell"]`` of the grid ``args`` and report its mean return and node."""
+    import ray
     from ray import tune
 
     try:
@@ -910,7 +911,8 @@ def _cell_trial(config: Mapping[str, Any], args: Args) -> None:
         pass
     cell = next(c for c in grid_cells(args) if c.name == config["cell"])
     record, seconds = compute_cell(args, cell)
-    tune.report({"mean_return": _episode_means(record["episodes"])["mean_return"], "train_seconds": seconds or 0.0})
+    node = ray.get_runtime_context().get_node_id()
+    tune.report({"mean_return": _episode_means(record["episodes"])["mean_return"], "train_seconds": seconds or 0.0, "node": node})
 
 
 def start_ray(address: str | None, num_cpus: float | None = None) -> None:
@@ -965,6 +967,7 @@ def run_grid_ray(args: Args) -> tuple[dict[str, dict[str, Any]], list[str]]:
     finally:
         ray.shutdown()
     errors = {result.config["cell"]: result.error for result in results if result.error is not None}
+    nodes = {result.config["cell"]: (result.metrics or {}).get("node", "?")[:8] for result in results}
     for cell in todo:
         directory = Path(args.out) / "cells" / cell.name
         if cell.name in errors or cell_state(directory) != "evaluated":
@@ -973,7 +976,11 @@ def run_grid_ray(args: Args) -> tuple[dict[str, dict[str, Any]], list[str]]:
             continue
         records[cell.name] = load_cell(args, cell, directory)
         means = _episode_means(records[cell.name]["episodes"])
-        print(f"{cell.name}: mean return {means['mean_return']:.1f}", file=sys.stderr, flush=True)
+        print(
+            f"{cell.name}: mean return {means['mean_return']:.1f} (on node {nodes.get(cell.name, '?')})",
+            file=sys.stderr,
+            flush=True,
+        )
     return records, failed
 
 
