@@ -430,6 +430,23 @@ def evaluate_module(module: Any, args: Args, seeds: Sequence[int], fields: Seque
     return rows
 
 
+def sampled_env_steps(runners: Mapping[str, Any], lifetime: float | None, batch_env_steps: int) -> int:
+    """Env-steps sampled in an iteration, from RLlib's env-runner results.
+
+    RLlib's per-iteration ``num_env_steps_sampled`` can come back NaN (seen in an iteration
+    after the first episodes ended); then the growth of ``num_env_steps_sampled_lifetime``
+    since the last iteration (``lifetime``) counts, and without either the train batch
+    (``batch_env_steps``, what an iteration samples at least).
+    """
+    value = runners.get("num_env_steps_sampled", float("nan"))
+    if np.isfinite(value):
+        return int(value)
+    now = runners.get("num_env_steps_sampled_lifetime", float("nan"))
+    if lifetime is not None and np.isfinite(now) and np.isfinite(lifetime):
+        return int(now - lifetime)
+    return batch_env_steps
+
+
 def progress_line(
     progress: Mapping[str, Any], agent_steps_per_s: float, sampling_env_steps_per_s: float, runners: Mapping[str, Any]
 ) -> str:
@@ -437,7 +454,7 @@ def progress_line(
     usv = runners.get("usv", {})
 
     def value(name: str, digits: int = 2) -> str:
-        return f"{usv[name]:.{digits}f}" if name in usv else "-"
+        return f"{usv[name]:.{digits}f}" if np.isfinite(usv.get(name, float("nan"))) else "-"
 
     return (
         f"[iter {progress['iteration']}] {progress['agent_steps']} agent-steps, {agent_steps_per_s:.0f} agent-steps/s "
@@ -504,12 +521,14 @@ def train(args: Args) -> int:
             algo.save_to_path(str(path))
             (path / "progress.json").write_text(json.dumps(progress | {"wall_time_s": wall()}, indent=2) + "\n")
 
+        lifetime = None
         if checkpoint is None:
             evaluate()
         while progress["agent_steps"] < args.total_timesteps and (args.max_wall_time is None or wall() < args.max_wall_time):
             results = algo.train()
             runners = results.get("env_runners", {})
-            env_steps = int(runners.get("num_env_steps_sampled", 0))
+            env_steps = sampled_env_steps(runners, lifetime, args.train_batch_size // n_vessels)
+            lifetime = runners.get("num_env_steps_sampled_lifetime", lifetime)
             sampling += float(results.get("timers", {}).get("env_runner_sampling_timer", 0.0))
             progress["iteration"] += 1
             progress["agent_steps"] += env_steps * n_vessels
