@@ -7,12 +7,12 @@ reward), and every agent maps to the one RLModule ``"shared"`` (parameter sharin
 SB3 recipes of :mod:`train.ppo`). Sampling runs on ``--num-env-runners`` Ray actors (0:
 in the driver), each with one CPU; the learner runs in the driver.
 
-Why our own env and not RLlib's ``ParallelPettingZooEnv`` around ``usv_formation_v0``:
-both are correct for this env (all agents act at every step and finish together), but
-ours draws the training episodes' seeds past the held-out evaluation seeds (the batched
-env's ``exclude_seeds``), hands the infos' metrics to every agent without copying them per
-agent, and skips the PettingZoo env's per-agent dictionaries of reward terms; docs/scale-out.md
-gives the two env-steps/s.
+Why our own env and not RLlib's ``ParallelPettingZooEnv`` around ``usv_formation_v0``: ours
+draws the training episodes' seeds past the held-out evaluation seeds (the batched env's
+``exclude_seeds``; the PettingZoo env has no such hook) and keeps the env runners' episodes
+apart (:class:`FleetMultiAgentEnv`); it is not faster: the env alone ran 626-675 env-steps/s
+against ``ParallelPettingZooEnv``'s 772-795 on a loaded machine, and RLlib's sampling
+loop, not the env layer, sets the pace (docs/scale-out.md).
 
 Action modes as :mod:`train.ppo`: ``velocity`` (from scratch) and ``residual`` (a
 correction of NSB's command). In residual mode the policy head's mean layer starts at
