@@ -916,13 +916,12 @@ def _cell_trial(config: Mapping[str, Any], args: Args) -> None:
 
 
 def start_ray(address: str | None, num_cpus: float | None = None) -> None:
-    """Attach to the Ray cluster at ``address``, or start a local one on this machine's loopback address."""
+    """Attach to the Ray cluster at ``address``, or start a local one (on 127.0.0.1, see :func:`run_grid_ray`)."""
     import ray
 
     if address is not None:
         ray.init(address=address, log_to_driver=False)
         return
-    os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # every node on 127.0.0.1
     ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
 
 
@@ -933,8 +932,11 @@ def run_grid_ray(args: Args) -> tuple[dict[str, dict[str, Any]], list[str]]:
     again up to ``--max-failures`` times (its recipe resumes from its last checkpoint); the
     finished cells are reused as in the local path. Every trial writes into ``OUT/cells``,
     which must therefore be one directory for every node (one machine, or a shared
-    filesystem); Tune's own records go to ``OUT/ray``.
+    filesystem); Tune's own records go to ``OUT/ray``. Ray binds to 127.0.0.1 unless the
+    environment sets ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER`` (1 for a multi-machine cluster),
+    which Ray reads when it is imported.
     """
+    os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     import ray
     from ray import tune
 

@@ -61,6 +61,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
+
+# Ray reads this when it is imported, not when a cluster starts: a local instance and the nodes this process starts
+# bind to 127.0.0.1 unless the environment says otherwise (a multi-machine cluster needs 1: docs/scale-out.md).
+os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+
 from ray.rllib.algorithms.ppo.torch.default_ppo_torch_rl_module import DefaultPPOTorchRLModule
 from ray.rllib.callbacks.callbacks import RLlibCallback
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
@@ -397,8 +402,6 @@ def _start_ray(args: Args) -> None:
     if args.address is not None:
         ray.init(address=args.address, log_to_driver=False)
         return
-    # a local cluster of this machine only: every node on the loopback address
-    os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     ray.init(num_cpus=max(args.num_env_runners, 1) + 1, include_dashboard=False, log_to_driver=False)
 
 

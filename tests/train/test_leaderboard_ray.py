@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # read by Ray when imported: every node on 127.0.0.1
 pytest.importorskip("ray.tune", reason="the rllib extra is not installed")
 pytest.importorskip("rliable")
 

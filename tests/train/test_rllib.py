@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # read by Ray when imported: every node on 127.0.0.1
 pytest.importorskip("ray.rllib", reason="the rllib extra is not installed")
 
 import usv_formation_env as usv
@@ -142,3 +143,12 @@ def test_the_default_run_directory_and_the_mode_defaults():
     assert args.run_dir == "runs/rllib_funnel__velocity__seed2"
     assert (args.log_std_init, args.policy_fields) == (-0.5, ("all",))
     assert (parse([]).log_std_init, parse([]).policy_fields) == (-1.5, ("fleet",))
+
+
+def test_an_iteration_whose_step_count_is_nan_counts_the_lifetime_counter():
+    from train.rllib import sampled_env_steps
+
+    nan = float("nan")
+    assert sampled_env_steps({"num_env_steps_sampled": 2048.0}, None, 100) == 2048
+    assert sampled_env_steps({"num_env_steps_sampled": nan, "num_env_steps_sampled_lifetime": 6144.0}, 4096.0, 100) == 2048
+    assert sampled_env_steps({"num_env_steps_sampled": nan}, None, 100) == 100
