@@ -272,8 +272,9 @@ class FleetPPOModule(DefaultPPOTorchRLModule):
 class EpisodeMetrics(RLlibCallback):
     """Logs :data:`EPISODE_METRICS` of every finished episode (its last infos) through RLlib's metrics logger.
 
-    Under ``env_runners/usv/<metric>``, means over RLlib's smoothing window of episodes, and
-    ``collision_episode`` (1 if the episode had a collision).
+    Under ``env_runners/usv/<metric>``, and ``collision_episode`` (1 if the episode had a
+    collision): in the results of an iteration, the means over the episodes that ended in
+    it (NaN when none did; the progress line then prints ``-``).
     """
 
     def on_episode_end(self, *, episode: Any, metrics_logger: Any = None, **kwargs: Any) -> None:
