@@ -94,7 +94,7 @@ class SavedRLlib(SavedModel):
         self.normalize_path = None
         self.normalizer = None
         self.train_args: dict[str, Any] = json.loads((run_dir / ARGS_FILE).read_text())
-        self.model = RLModule.from_checkpoint(str(self.model_path / MODULE_PATH))
+        self.model = RLModule.from_checkpoint(str(self.model_path.resolve() / MODULE_PATH))  # RLlib needs an absolute path
         self.model.eval()
         self.action_mode = self.train_args.get("action_mode")
         env_file = run_dir / ENV_CONFIG_FILE

@@ -152,3 +152,14 @@ def test_an_iteration_whose_step_count_is_nan_counts_the_lifetime_counter():
     assert sampled_env_steps({"num_env_steps_sampled": 2048.0}, None, 100) == 2048
     assert sampled_env_steps({"num_env_steps_sampled": nan, "num_env_steps_sampled_lifetime": 6144.0}, 4096.0, 100) == 2048
     assert sampled_env_steps({"num_env_steps_sampled": nan}, None, 100) == 100
+
+
+def test_the_shipped_model_loads_from_a_relative_path_and_acts_off_nsb(monkeypatch):
+    from baselines.rllib import SavedRLlib
+
+    monkeypatch.chdir(REPO)
+    saved = SavedRLlib("train/models/rllib_residual_paper2006")
+    obs, _ = usv.parallel_env(scenario="paper2006", action_mode="residual").reset(seed=100100)
+    actions = saved.act(np.stack(list(obs.values())))
+    assert saved.action_mode == "residual" and actions.shape == (8, 2)
+    assert 0 < np.abs(actions).max() <= 1, "a trained residual corrects NSB, within the action box"
