@@ -13,6 +13,10 @@ Commands:
   the same seeds through the PettingZoo env (:mod:`usv_formation_env.evaluation`).
 - ``benchmark [--quick] [--json PATH] [--no-competitors] [--baseline-tree PATH] [--set KEY=VALUE ...]``: env-steps/s of the
   PettingZoo and batched envs beside MPE and VMAS (:mod:`usv_formation_env.benchmark`).
+- ``soak --steps N [--seed S] [--num-envs B ...] [--segment-steps T] [--faults on|random|off] [--out PATH]
+  [--plot PATH] [--set KEY=VALUE ...]``: the batched env under random legal missions and actions, checked for
+  NaN/inf, lost episodes, exceptions and memory growth (:mod:`usv_formation_env.soak`); exit status 1 if a
+  check fails.
 
 Every command that runs missions takes ``--set KEY=VALUE`` (repeatable), which changes
 one config field of the scenario (:func:`~usv_formation_env.config.apply_overrides`),
@@ -30,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -400,6 +405,109 @@ def run_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+# -------------------------------------------------------------------------------- soak
+def _add_soak_arguments(parser: argparse.ArgumentParser) -> None:
+    from .soak import FAULT_MODES, SoakPlan
+
+    defaults = SoakPlan(steps=1)
+    parser.add_argument("--steps", type=int, required=True, help="env-steps in all (a batched step of B episodes counts B)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every draw: missions, batch sizes, episodes, actions")
+    parser.add_argument(
+        "--num-envs", type=int, nargs="+", default=list(defaults.num_envs), metavar="B", help="batch sizes, one per mission"
+    )
+    parser.add_argument(
+        "--segment-steps", type=int, default=defaults.segment_steps, metavar="T", help="batched steps per mission"
+    )
+    parser.add_argument(
+        "--faults",
+        choices=FAULT_MODES,
+        default=defaults.faults,
+        help="fault models: in every mission (on), each in half of them (random), never (off)",
+    )
+    parser.add_argument(
+        "--warmup-fraction",
+        type=float,
+        default=defaults.warmup_fraction,
+        help="share of the env-steps before the memory is watched (at least the tour of the code paths)",
+    )
+    parser.add_argument(
+        "--memory-tolerance",
+        type=float,
+        default=defaults.memory_tolerance,
+        help="allowed growth of the resident memory after the warm-up, a fraction",
+    )
+    parser.add_argument("--out", type=Path, default=None, metavar="PATH", help="write the report as JSON")
+    parser.add_argument(
+        "--plot", type=Path, default=None, metavar="PATH", help="write the memory plot (PNG; with --out: beside it)"
+    )
+    add_set_argument(parser, help=SET_HELP + "; fixes the field in every mission (it is then not drawn)")
+    parser.formatter_class = argparse.ArgumentDefaultsHelpFormatter  # every option's help shows its default
+
+
+def run_soak(args: argparse.Namespace) -> int:
+    """Run the soak; print the verdict of each check, write the JSON report and the memory plot."""
+    from .soak import SoakPlan, plot_memory
+    from .soak import run_soak as _run
+
+    plan = SoakPlan(
+        steps=args.steps,
+        seed=args.seed,
+        num_envs=tuple(args.num_envs),
+        segment_steps=args.segment_steps,
+        faults=args.faults,
+        pinned=tuple(args.overrides),
+        warmup_fraction=args.warmup_fraction,
+        memory_tolerance=args.memory_tolerance,
+    )
+    apply_overrides(make_config(DEFAULT_SCENARIO), plan.pinned)  # fail on a bad --set before running
+    plot = args.plot if args.plot is not None or args.out is None else args.out.with_suffix(".png")
+    if plot is not None:
+        from .render import require_matplotlib
+
+        require_matplotlib()  # fail before soaking, not after
+    print(platform_summary(), flush=True)
+    with progress_reporter(f"soak, seed {plan.seed}", unit="env-step") as progress:
+        report = _run(plan, progress=progress)
+    report["command"] = " ".join(
+        [
+            f"{PROG} soak --steps {plan.steps} --seed {plan.seed} --num-envs {' '.join(map(str, plan.num_envs))}",
+            f"--segment-steps {plan.segment_steps} --faults {plan.faults}",
+            *(f"--set {item}" for item in plan.pinned),
+        ]
+    )
+    totals, speed, episodes, memory = report["totals"], report["throughput"], report["episodes"], report["memory"]
+    print(
+        f"{totals['env_steps']:,} env-steps ({totals['vessel_steps']:,} vessel-steps) in {totals['segments']} missions, "
+        f"{speed['wall_time_s']:.1f} s: {speed['env_steps_per_s']:,.0f} env-steps/s "
+        f"({speed['stepping_env_steps_per_s']:,.0f} while stepping); {totals['rejected_draws']} draws refused and redrawn"
+    )
+    print(
+        f"episodes: {episodes['started']:,} started, {episodes['truncated']:,} truncated at the time limit, "
+        f"{episodes['terminated']:,} terminated, {episodes['restarted_on_request']:,} restarted on request, "
+        f"{episodes['running_at_end']:,} running at the end"
+    )
+    if memory["passed"] is None:
+        print(f"memory: not judged ({memory['why']})")
+    else:
+        print(
+            f"memory: {memory['baseline_mb']:.1f} MiB after the warm-up ({memory['warmup_env_steps']:,} env-steps), "
+            f"peak {memory['peak_after_warmup_mb']:.1f} MiB ({100 * memory['growth']:+.2f} %, tolerance "
+            f"{100 * memory['tolerance']:.0f} %), final {memory['final_mb']:.1f} MiB"
+        )
+    for check, passed in report["checks"].items():
+        failed = {k: n for k, n in report["failures"].items() if k.split(":")[0] == check}
+        print(f"  {check:<10} {'pass' if passed else 'FAIL'}{'  ' + json.dumps(failed) if failed else ''}")
+    if args.out is not None:
+        from .benchmark import machine_info
+
+        report["machine"] = {**machine_info(), "numba_num_threads": os.environ.get("NUMBA_NUM_THREADS")}
+        _write_json(args.out, report)
+        print(f"wrote {args.out}")
+    if plot is not None:
+        print(f"wrote {plot_memory(report, plot)}")
+    return 0 if report["passed"] else 1
+
+
 def platform_summary() -> str:
     from .benchmark import machine_info
 
@@ -428,6 +536,11 @@ COMMANDS: dict[str, Command] = {
         help="measure env-steps/s of the PettingZoo and batched envs beside PettingZoo MPE and VMAS",
         add_arguments=_add_benchmark_arguments,
         run=run_benchmark,
+    ),
+    "soak": Command(
+        help="run the batched env under random legal missions and actions; check NaN/inf, lost episodes, memory",
+        add_arguments=_add_soak_arguments,
+        run=run_soak,
     ),
 }
 """Subcommands by name; add an entry to add a command."""
