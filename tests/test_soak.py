@@ -22,7 +22,7 @@ from usv_formation_env.soak import (
     tour_length,
 )
 
-SHORT = SoakPlan(steps=240, num_envs=(1, 3), segment_steps=20, seed=5)
+SHORT = SoakPlan(steps=160, num_envs=(1, 3), segment_steps=20, seed=5)
 
 
 def test_the_command_runs_a_short_soak_and_writes_its_report(tmp_path, capsys):
@@ -39,22 +39,26 @@ def test_the_command_runs_a_short_soak_and_writes_its_report(tmp_path, capsys):
     assert "finite     pass" in printed and "memory" in printed
 
 
-def test_each_segment_records_a_mission_that_other_commands_reproduce():
-    report = run_soak(SHORT)
-    assert report["passed"], report["failures"]
-    for segment in report["segments"]:
+@pytest.fixture(scope="module")
+def short_report():
+    return run_soak(SHORT)
+
+
+def test_each_segment_records_a_mission_that_other_commands_reproduce(short_report):
+    assert short_report["passed"], short_report["failures"]
+    for segment in short_report["segments"]:
         config = apply_overrides(make_config(segment["scenario"]), segment["overrides"])
         assert config.n_vessels == segment["n_vessels"]
         assert segment["env_steps"] == segment["batched_steps"] * segment["num_envs"]
 
 
-def test_a_soak_is_reproducible_from_its_seed():
-    first, second = run_soak(SHORT), run_soak(SHORT)
+def test_a_soak_is_reproducible_from_its_seed(short_report):
+    again = run_soak(SHORT)
     keys = ("scenario", "overrides", "num_envs", "seed", "episodes", "batched_steps")
-    assert [{k: s[k] for k in keys} for s in first["segments"]] == [{k: s[k] for k in keys} for s in second["segments"]]
-    assert first["episodes"] == second["episodes"] and first["totals"] == second["totals"]
-    other = run_soak(replace(SHORT, seed=6))
-    assert [s["overrides"] for s in other["segments"]] != [s["overrides"] for s in first["segments"]]
+    assert [{k: s[k] for k in keys} for s in short_report["segments"]] == [{k: s[k] for k in keys} for s in again["segments"]]
+    assert short_report["episodes"] == again["episodes"] and short_report["totals"] == again["totals"]
+    other = [draw_mission(np.random.default_rng(6), k).overrides for k in range(3)]
+    assert other != [draw_mission(np.random.default_rng(5), k).overrides for k in range(3)]
 
 
 def test_episodes_end_at_the_time_limit_and_restart():

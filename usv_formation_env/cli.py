@@ -436,6 +436,13 @@ def _add_soak_arguments(parser: argparse.ArgumentParser) -> None:
         default=defaults.memory_tolerance,
         help="allowed growth of the resident memory after the warm-up, a fraction",
     )
+    parser.add_argument(
+        "--scenario",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="start missions from these scenarios only (repeatable; default: all)",
+    )
     parser.add_argument("--out", type=Path, default=None, metavar="PATH", help="write the report as JSON")
     parser.add_argument(
         "--plot", type=Path, default=None, metavar="PATH", help="write the memory plot (PNG; with --out: beside it)"
@@ -456,6 +463,7 @@ def run_soak(args: argparse.Namespace) -> int:
         segment_steps=args.segment_steps,
         faults=args.faults,
         pinned=tuple(args.overrides),
+        scenarios=tuple(args.scenario or ()),
         warmup_fraction=args.warmup_fraction,
         memory_tolerance=args.memory_tolerance,
     )
@@ -472,6 +480,7 @@ def run_soak(args: argparse.Namespace) -> int:
         [
             f"{PROG} soak --steps {plan.steps} --seed {plan.seed} --num-envs {' '.join(map(str, plan.num_envs))}",
             f"--segment-steps {plan.segment_steps} --faults {plan.faults}",
+            *(f"--scenario {name}" for name in plan.scenarios),
             *(f"--set {item}" for item in plan.pinned),
         ]
     )

@@ -62,6 +62,8 @@ def _fail(owner: str, name: str, value: Any, allowed: str) -> None:
 
 
 def _finite(owner: str, name: str, value: Any) -> float:
+    if isinstance(value, bool | str | bytes):  # float() would take True and "1.5", and the field would keep them
+        _fail(owner, name, value, "expected a real number")
     try:
         x = float(value)
     except (TypeError, ValueError):

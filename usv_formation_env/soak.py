@@ -53,7 +53,7 @@ import os
 import time
 import traceback
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -73,7 +73,7 @@ from .config import (
     _integer,
     apply_overrides,
 )
-from .scenarios import SCENARIOS, make_config
+from .scenarios import SCENARIOS, get_scenario, make_config
 
 __all__ = [
     "ACTION_KINDS",
@@ -86,6 +86,7 @@ __all__ = [
     "Uniform",
     "Vector",
     "draw_mission",
+    "nonfinite_arrays",
     "plot_memory",
     "random_actions",
     "resident_memory_bytes",
@@ -272,6 +273,7 @@ def draw_mission(
     segment: int = 0,
     faults: str = "on",
     pinned: Sequence[str] = (),
+    scenarios: Sequence[str] = (),
     space: Sequence[_Dimension] = CONFIG_SPACE,
     max_attempts: int = 200,
 ) -> MissionDraw:
@@ -280,12 +282,15 @@ def draw_mission(
     In the tour (``segment < tour_length(space)``) every :class:`Choice` marked ``tour``
     takes value ``segment mod len(values)``; the other dimensions are drawn. ``pinned``
     (``KEY=VALUE`` strings, applied last) fixes fields in every mission; their keys are
-    not drawn. A draw whose config raises :class:`ConfigError` is redrawn, up to
+    not drawn. ``scenarios``, if not empty, replaces the values of the ``"scenario"``
+    dimension. A draw whose config raises :class:`ConfigError` is redrawn, up to
     ``max_attempts`` times.
     """
     _choice("draw_mission", "faults", faults, FAULT_MODES)
     pinned_keys = {str(item).partition("=")[0] for item in pinned}
     in_tour = segment < tour_length(space)
+    if scenarios:
+        space = [replace(d, values=tuple(scenarios)) if d.key == "scenario" else d for d in space]
     rejected: list[str] = []
     for _ in range(max_attempts):
         values: dict[str, Any] = {}
@@ -351,6 +356,7 @@ class SoakPlan:
             guidance steps, so every slot ends episodes within a segment.
         faults: :data:`FAULT_MODES`.
         pinned: ``KEY=VALUE`` overrides applied to every mission (``--set``).
+        scenarios: the scenarios missions start from; empty: every registered one.
         warmup_fraction: share of the env-steps before the memory is watched (at
             least the tour).
         memory_tolerance: allowed growth of the resident memory after the warm-up, a
@@ -366,6 +372,7 @@ class SoakPlan:
     segment_steps: int = 600
     faults: str = "on"
     pinned: tuple[str, ...] = ()
+    scenarios: tuple[str, ...] = ()
     warmup_fraction: float = 0.1
     memory_tolerance: float = 0.05
     memory_samples: int = 200
@@ -383,9 +390,11 @@ class SoakPlan:
             _integer(owner, f"num_envs[{k}]", size, 1)
         object.__setattr__(self, "num_envs", tuple(int(b) for b in self.num_envs))
         _choice(owner, "faults", self.faults, FAULT_MODES)
-        if isinstance(self.pinned, str):
-            _fail(owner, "pinned", self.pinned, "must be a sequence of KEY=VALUE strings, not one string")
+        for name in ("pinned", "scenarios"):
+            if isinstance(getattr(self, name), str):
+                _fail(owner, name, getattr(self, name), "must be a sequence of strings, not one string")
         object.__setattr__(self, "pinned", tuple(str(item) for item in self.pinned))
+        object.__setattr__(self, "scenarios", tuple(get_scenario(name).name for name in self.scenarios))
         for name, high in (("warmup_fraction", 1.0), ("memory_tolerance", math.inf), ("restart_probability", 1.0)):
             if not 0.0 <= _finite(owner, name, getattr(self, name)) <= high:
                 _fail(owner, name, getattr(self, name), f"must be in [0, {high}]")
@@ -409,12 +418,15 @@ class _Findings:
         return sum(n for name, n in self.counts.items() if name.split(":")[0] == prefix)
 
 
-def _nonfinite_arrays(tree: Any, prefix: str) -> list[str]:
-    """Names of the float arrays in ``tree`` (nested dicts and dataclasses of arrays) holding NaN or inf."""
+def nonfinite_arrays(tree: Any, prefix: str) -> list[str]:
+    """Names of the float arrays in ``tree`` (nested dicts and dataclasses of arrays) holding NaN or inf.
+
+    A name is ``prefix`` followed by the keys and field names down to the array (``infos.metrics.time_s``).
+    """
     if isinstance(tree, Mapping):
-        return [name for key, value in tree.items() for name in _nonfinite_arrays(value, f"{prefix}.{key}")]
+        return [name for key, value in tree.items() for name in nonfinite_arrays(value, f"{prefix}.{key}")]
     if dataclasses.is_dataclass(tree) and not isinstance(tree, type):
-        return [name for f in dataclasses.fields(tree) for name in _nonfinite_arrays(getattr(tree, f.name), f"{prefix}.{f.name}")]
+        return [name for f in dataclasses.fields(tree) for name in nonfinite_arrays(getattr(tree, f.name), f"{prefix}.{f.name}")]
     array = np.asarray(tree) if isinstance(tree, np.ndarray | float | int) else None
     if array is not None and array.dtype.kind == "f" and not np.isfinite(array).all():
         return [prefix]
@@ -561,7 +573,7 @@ class _Soak:
         for _ in range(200):
             num_envs = plan.num_envs[segment % len(plan.num_envs)] if segment < self.tour else int(rng.choice(plan.num_envs))
             env_seed = int(rng.integers(SEED_BOUND))
-            mission = draw_mission(rng, segment, plan.faults, plan.pinned)
+            mission = draw_mission(rng, segment, plan.faults, plan.pinned, plan.scenarios)
             refused.extend(mission.rejected)
             try:
                 env = BatchedFleetEnv(mission.config, num_envs=num_envs)
@@ -579,10 +591,10 @@ class _Soak:
 
     def check_finite(self, segment: int, step: int, env: BatchedFleetEnv, obs, rewards, infos) -> None:
         for name in (
-            *_nonfinite_arrays({"obs": obs, "rewards": rewards}, "step"),
-            *_nonfinite_arrays(infos, "infos"),
-            *_nonfinite_arrays(env.state(), "state"),
-            *_nonfinite_arrays(env.fleet_state, "fleet_state"),
+            *nonfinite_arrays({"obs": obs, "rewards": rewards}, "step"),
+            *nonfinite_arrays(infos, "infos"),
+            *nonfinite_arrays(env.state(), "state"),
+            *nonfinite_arrays(env.fleet_state, "fleet_state"),
         ):
             self.findings.add(f"finite:{name}", segment=segment, step=step, seeds=env.episode_seeds[:5].tolist())
 
@@ -661,7 +673,7 @@ class _Soak:
             "checks": checks,
             "failures": dict(failures.counts),
             "examples": failures.examples,
-            "plan": {**dataclasses.asdict(plan), "num_envs": list(plan.num_envs), "pinned": list(plan.pinned)},
+            "plan": dataclasses.asdict(plan),
             "totals": {**totals, "segments": len(self.segments), "tour_segments": min(self.tour, len(self.segments))},
             "episodes": self.episodes,
             "throughput": {
