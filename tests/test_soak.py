@@ -13,10 +13,12 @@ from usv_formation_env.scenarios import make_config
 from usv_formation_env.soak import (
     ACTION_KINDS,
     CONFIG_SPACE,
+    INFINITE_MEANS_NONE,
     Choice,
     SoakPlan,
     _memory_verdict,
     draw_mission,
+    nonfinite_arrays,
     random_actions,
     run_soak,
     tour_length,
@@ -197,3 +199,19 @@ def test_bad_command_lines_exit_2(capsys):
     assert main(["soak", "--steps", "0"]) == 2
     assert main(["soak", "--steps", "10", "--set", "n_vesels=4"]) == 2
     assert "n_vesels" in capsys.readouterr().err
+
+
+def test_nonfinite_arrays_names_each_array_and_allows_documented_infinities():
+    tree = {"obs": np.zeros(3), "metrics": {"t": np.array([0.0, np.nan])}, "count": np.array([1, 2]), "flag": True}
+    assert nonfinite_arrays(tree, "infos") == ["infos.metrics.t"]
+    faults = {"faults": {"loss_time": np.array([np.inf, 3.0]), "tau_limit": np.array([np.inf, np.nan])}}
+    assert nonfinite_arrays(faults, "fleet_state") == ["fleet_state.faults.loss_time", "fleet_state.faults.tau_limit"]
+    assert nonfinite_arrays(faults, "fleet_state", INFINITE_MEANS_NONE) == ["fleet_state.faults.tau_limit"]
+    minus = {"faults": {"loss_time": np.array([-np.inf])}}
+    assert nonfinite_arrays(minus, "fleet_state", INFINITE_MEANS_NONE) == ["fleet_state.faults.loss_time"]
+
+
+def test_a_time_budget_stops_the_run_and_fails_the_steps_check():
+    report = run_soak(replace(SHORT, max_seconds=1e-9))
+    assert report["checks"]["steps"] is False and not report["passed"]
+    assert report["totals"]["env_steps"] < SHORT.steps

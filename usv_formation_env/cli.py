@@ -443,6 +443,9 @@ def _add_soak_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help="start missions from these scenarios only (repeatable; default: all)",
     )
+    parser.add_argument(
+        "--max-seconds", type=float, default=None, help="a wall-time budget: stop there (the steps check then fails)"
+    )
     parser.add_argument("--out", type=Path, default=None, metavar="PATH", help="write the report as JSON")
     parser.add_argument(
         "--plot", type=Path, default=None, metavar="PATH", help="write the memory plot (PNG; with --out: beside it)"
@@ -464,6 +467,7 @@ def run_soak(args: argparse.Namespace) -> int:
         faults=args.faults,
         pinned=tuple(args.overrides),
         scenarios=tuple(args.scenario or ()),
+        max_seconds=args.max_seconds,
         warmup_fraction=args.warmup_fraction,
         memory_tolerance=args.memory_tolerance,
     )
@@ -481,6 +485,7 @@ def run_soak(args: argparse.Namespace) -> int:
             f"{PROG} soak --steps {plan.steps} --seed {plan.seed} --num-envs {' '.join(map(str, plan.num_envs))}",
             f"--segment-steps {plan.segment_steps} --faults {plan.faults}",
             *(f"--scenario {name}" for name in plan.scenarios),
+            *([] if plan.max_seconds is None else [f"--max-seconds {plan.max_seconds:g}"]),
             *(f"--set {item}" for item in plan.pinned),
         ]
     )

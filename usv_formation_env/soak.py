@@ -17,7 +17,8 @@ Checks, each counted and its first examples kept in the report:
   metrics, the final observations of finished episodes), the global state
   (:meth:`BatchedFleetEnv.state`) and every float array of the simulation state
   (:class:`~usv_formation_env.state.FleetState`: poses, velocities, controller state,
-  slots) are finite (no NaN, no inf) after every step;
+  slots, faults) are finite (no NaN, no inf) after every step, but for the +inf that
+  :data:`INFINITE_MEANS_NONE` documents;
 - ``episodes``: no episode is lost. An episode ends in the step in which it is truncated
   at the time limit (exactly ``SimulationConfig.guidance_steps`` steps, not one early or
   late) or terminated for a reason the config allows (a contact under
@@ -29,6 +30,8 @@ Checks, each counted and its first examples kept in the report:
   end;
 - ``exceptions``: no step raises (a raising segment is recorded and the run goes on with
   the next segment);
+- ``steps``: the run reached ``steps`` env-steps (only a :attr:`SoakPlan.max_seconds`
+  budget stops it earlier);
 - ``memory``: the resident memory of the process (``/proc/self/statm``) stays flat
   after the warm-up: its peak after the warm-up is at most ``1 + memory_tolerance`` times
   its value at the end of the warm-up. The warm-up is the first ``warmup_fraction`` of the
@@ -71,6 +74,7 @@ from .config import (
     _fail,
     _finite,
     _integer,
+    _positive,
     apply_overrides,
 )
 from .scenarios import SCENARIOS, get_scenario, make_config
@@ -79,6 +83,7 @@ __all__ = [
     "ACTION_KINDS",
     "CONFIG_SPACE",
     "FAULT_MODES",
+    "INFINITE_MEANS_NONE",
     "Choice",
     "Integers",
     "MissionDraw",
@@ -221,6 +226,21 @@ CONFIG_SPACE: tuple[_Dimension, ...] = (
     Uniform(key="env.thrust_surge_limit", low=10.0, high=200.0, p=0.5),
     Uniform(key="env.thrust_yaw_limit", low=5.0, high=60.0, p=0.5),
     Uniform(key="reward.collision", low=0.0, high=50.0, p=0.3),
+    # the fault models (FaultConfig), each drawn from its active range
+    Choice(key="faults.loss_vessel", values=("random", 0, 1), group="fault"),
+    Uniform(key="faults.loss_time", low=0.0, high=30.0, group="fault"),
+    Choice(key="faults.loss_probability", values=(1.0, 0.5), group="fault"),
+    Choice(key="faults.actuator_vessel", values=("random", 0, 1), group="fault"),
+    Uniform(key="faults.actuator_time", low=0.0, high=30.0, group="fault"),
+    Uniform(key="faults.surge_limit_fraction", low=0.0, high=0.9, group="fault"),
+    Uniform(key="faults.yaw_limit_fraction", low=0.0, high=0.9, group="fault"),
+    Uniform(key="faults.position_noise", low=0.1, high=5.0, group="fault"),
+    Uniform(key="faults.velocity_noise", low=0.05, high=1.0, group="fault"),
+    Integers(key="faults.neighbour_delay_steps", low=1, high=10, group="fault"),
+    Uniform(key="faults.neighbour_drop_probability", low=0.05, high=0.9, group="fault"),
+    Uniform(key="faults.current_magnitude_std", low=1.0, high=20.0, group="fault"),
+    Uniform(key="faults.current_direction_std", low=0.05, high=1.0, group="fault"),
+    Uniform(key="faults.current_time_constant", low=5.0, high=120.0, group="fault"),
 )
 """The soak's config space: every dimension a mission may vary, with legal ranges.
 
@@ -229,9 +249,10 @@ closer than the safe distance, a procedural world that does not fit the path) ra
 :class:`~usv_formation_env.config.ConfigError` and is redrawn (counted in the report as
 ``rejected_draws``). Time steps are the nested triples of the integration-step study
 (0.1 s and coarser pass the soak's checks, if not the paper's accuracy). Mission lengths
-up to 40 s keep several episodes per slot in a segment. A fault model adds its dimensions
-here with ``group="fault"``, drawn from its active range (every model on in every mission
-under ``faults="on"``).
+up to 40 s keep several episodes per slot in a segment. The fault dimensions (``group="fault"``)
+are drawn from their active ranges: under ``faults="on"`` every fault model is on in every
+mission (a vessel lost and one degraded in every episode of probability 1, before 30 s;
+noisy, delayed and dropped neighbour information; a Gauss-Markov current).
 """
 
 FAULT_MODES = ("on", "random", "off")
@@ -364,6 +385,8 @@ class SoakPlan:
         memory_samples: about this many readings of the resident memory.
         restart_probability: chance per batched step of restarting some episodes.
         max_examples: examples kept in the report per check.
+        max_seconds: a wall-time budget, s: the run stops at the first batched step past
+            it, and its ``steps`` check fails (fewer env-steps than planned); None: no budget.
     """
 
     steps: int
@@ -378,6 +401,7 @@ class SoakPlan:
     memory_samples: int = 200
     restart_probability: float = 0.002
     max_examples: int = 20
+    max_seconds: float | None = None
 
     def __post_init__(self) -> None:
         owner = "SoakPlan"
@@ -395,6 +419,8 @@ class SoakPlan:
                 _fail(owner, name, getattr(self, name), "must be a sequence of strings, not one string")
         object.__setattr__(self, "pinned", tuple(str(item) for item in self.pinned))
         object.__setattr__(self, "scenarios", tuple(get_scenario(name).name for name in self.scenarios))
+        if self.max_seconds is not None:
+            _positive(owner, "max_seconds", self.max_seconds)
         for name, high in (("warmup_fraction", 1.0), ("memory_tolerance", math.inf), ("restart_probability", 1.0)):
             if not 0.0 <= _finite(owner, name, getattr(self, name)) <= high:
                 _fail(owner, name, getattr(self, name), f"must be in [0, {high}]")
@@ -418,19 +444,29 @@ class _Findings:
         return sum(n for name, n in self.counts.items() if name.split(":")[0] == prefix)
 
 
-def nonfinite_arrays(tree: Any, prefix: str) -> list[str]:
+INFINITE_MEANS_NONE = frozenset({"faults.loss_time", "faults.actuator_time", "faults.tau_limit"})
+"""Fields of :class:`~usv_formation_env.state.FleetState` where +inf is a documented value ("no fault", "no
+limit"; :class:`~usv_formation_env.faults.FaultState`): there NaN and -inf are still findings, +inf is not."""
+
+
+def nonfinite_arrays(tree: Any, prefix: str, infinite_means_none: frozenset[str] = frozenset()) -> list[str]:
     """Names of the float arrays in ``tree`` (nested dicts and dataclasses of arrays) holding NaN or inf.
 
     A name is ``prefix`` followed by the keys and field names down to the array (``infos.metrics.time_s``).
+    In the arrays whose names, less ``prefix.``, are in ``infinite_means_none`` only NaN and -inf count.
     """
     if isinstance(tree, Mapping):
-        return [name for key, value in tree.items() for name in nonfinite_arrays(value, f"{prefix}.{key}")]
-    if dataclasses.is_dataclass(tree) and not isinstance(tree, type):
-        return [name for f in dataclasses.fields(tree) for name in nonfinite_arrays(getattr(tree, f.name), f"{prefix}.{f.name}")]
-    array = np.asarray(tree) if isinstance(tree, np.ndarray | float | int) else None
-    if array is not None and array.dtype.kind == "f" and not np.isfinite(array).all():
-        return [prefix]
-    return []
+        items = tree.items()
+    elif dataclasses.is_dataclass(tree) and not isinstance(tree, type):
+        items = ((f.name, getattr(tree, f.name)) for f in dataclasses.fields(tree))
+    else:
+        array = np.asarray(tree) if isinstance(tree, np.ndarray | float | int) else None
+        if array is None or array.dtype.kind != "f":
+            return []
+        name = prefix.partition(".")[2]
+        bad = np.isnan(array) | (array == -np.inf) if name in infinite_means_none else ~np.isfinite(array)
+        return [prefix] if bad.any() else []
+    return [found for key, value in items for found in nonfinite_arrays(value, f"{prefix}.{key}", infinite_means_none)]
 
 
 class _EpisodeMonitor:
@@ -558,6 +594,10 @@ class _Soak:
         self.totals = {"env_steps": 0, "vessel_steps": 0, "batched_steps": 0, "rejected_draws": 0}
         self.episodes = dict.fromkeys(("started", "truncated", "terminated", "restarted_on_request", "running_at_end"), 0)
         self.stepping_s = 0.0
+        self.start = time.perf_counter()
+
+    def out_of_time(self) -> bool:
+        return self.plan.max_seconds is not None and time.perf_counter() - self.start > self.plan.max_seconds
 
     def read_memory(self) -> None:
         if self.totals["env_steps"] >= self.next_sample:
@@ -594,7 +634,7 @@ class _Soak:
             *nonfinite_arrays({"obs": obs, "rewards": rewards}, "step"),
             *nonfinite_arrays(infos, "infos"),
             *nonfinite_arrays(env.state(), "state"),
-            *nonfinite_arrays(env.fleet_state, "fleet_state"),
+            *nonfinite_arrays(env.fleet_state, "fleet_state", INFINITE_MEANS_NONE),
         ):
             self.findings.add(f"finite:{name}", segment=segment, step=step, seeds=env.episode_seeds[:5].tolist())
 
@@ -616,7 +656,7 @@ class _Soak:
         batched = 0
         start = time.perf_counter()
         try:
-            while batched < plan.segment_steps and totals["env_steps"] < plan.steps:
+            while batched < plan.segment_steps and totals["env_steps"] < plan.steps and not self.out_of_time():
                 actions = random_actions(rng, env, ACTION_KINDS[int(rng.integers(len(ACTION_KINDS)))])
                 t0 = time.perf_counter()
                 obs, rewards, terminated, truncated, infos = env.step(actions)
@@ -646,11 +686,11 @@ class _Soak:
 
     def run(self) -> dict[str, Any]:
         plan = self.plan
-        start = time.perf_counter()
+        self.start = start = time.perf_counter()
         self.read_memory()
         tour_env_steps = None
         segment = 0
-        while self.totals["env_steps"] < plan.steps:
+        while self.totals["env_steps"] < plan.steps and not self.out_of_time():
             self.run_segment(segment)
             segment += 1
             if segment == self.tour:
@@ -666,6 +706,7 @@ class _Soak:
             "episodes": failures.total("episodes") == 0,
             "exceptions": failures.total("exceptions") == 0,
             "memory": memory["passed"] is not False,
+            "steps": self.totals["env_steps"] >= plan.steps,
         }
         totals = self.totals
         return {
