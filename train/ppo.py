@@ -168,6 +168,11 @@ class RecipeArgs:
     checkpoint_freq: int = option(500_000, "agent-steps between checkpoints")
     run_dir: str | None = option(None, "default: runs/{scenario}__{action_mode}__seed{seed}")
     resume: bool = option(False, "continue the run in --run-dir from its last checkpoint")
+    max_wall_time: float | None = option(
+        None,
+        "stop training once this many seconds of wall time have passed since the run started (a resumed run: its "
+        "earlier part included), cleanly: the final evaluation runs and the model is saved; None: the whole budget",
+    )
     progress_bar: bool = option(True)
     torch_threads: int = option(1, "torch intra-op threads (the env steps on the main thread too)")
     throughput_seconds: float = option(3.0, "how long to time the env alone before training (throughput.json)")
@@ -263,6 +268,8 @@ def parse_args(
     args = args_type(**values)
     if args.action_mode not in ("velocity", "residual"):
         parser.error(f"--action-mode={args.action_mode!r} is invalid: must be velocity or residual")
+    if getattr(args, "max_wall_time", None) is not None and not args.max_wall_time > 0:
+        parser.error(f"--max-wall-time={args.max_wall_time} is invalid: must be a positive number of seconds")
     for name, by_mode in args_type.MODE_DEFAULTS.items():
         if getattr(args, name) in (None, ("auto",)):
             setattr(args, name, by_mode[args.action_mode])
@@ -587,10 +594,15 @@ def make_callbacks(
             else:  # a resumed run: the next evaluation is eval_freq after the checkpoint
                 self.last_eval = self.agent_steps
 
+        @property
+        def out_of_time(self) -> bool:
+            """Whether ``--max-wall-time`` has passed (then ``learn`` stops at this step)."""
+            return args.max_wall_time is not None and wall_offset + time.perf_counter() - start_wall >= args.max_wall_time
+
         def _on_step(self) -> bool:
             if args.eval_freq > 0 and self.agent_steps - max(self.last_eval, 0) >= args.eval_freq:
                 self.evaluate()
-            return True
+            return not self.out_of_time
 
         def _on_training_end(self) -> None:
             if self.last_eval != self.agent_steps:
@@ -642,7 +654,16 @@ def last_checkpoint(run_dir: Path) -> tuple[Path, Path | None, int] | None:
     return path, stats if stats.exists() else None, steps
 
 
-RESUME_OVERRIDES = ("total_timesteps", "progress_bar", "verbose", "eval_freq", "checkpoint_freq", "torch_threads", "resume")
+RESUME_OVERRIDES = (
+    "total_timesteps",
+    "progress_bar",
+    "verbose",
+    "eval_freq",
+    "checkpoint_freq",
+    "torch_threads",
+    "resume",
+    "max_wall_time",
+)
 """Arguments a resumed run takes from its command line; all others come from the run's args.json."""
 
 
@@ -757,6 +778,9 @@ def train(args: RecipeArgs, recipe: Recipe) -> int:
     env_seconds = 0.0
     start = time.perf_counter()
     for position, (scenario, stage_end) in enumerate(todo):
+        if evaluation.out_of_time:
+            print(f"--max-wall-time {args.max_wall_time:g} s reached: stopping before the stage {scenario}", file=sys.stderr)
+            break
         if position > 0:  # the next stage: its episodes, the normalisation statistics carried over
             previous = venv
             env_seconds += previous.seconds
@@ -779,6 +803,8 @@ def train(args: RecipeArgs, recipe: Recipe) -> int:
                 tb_log_name=recipe.algorithm,
             )
     elapsed = time.perf_counter() - start
+    if evaluation.out_of_time:
+        print(f"--max-wall-time {args.max_wall_time:g} s reached: training stopped early", file=sys.stderr)
     env_seconds += venv.seconds
     model.save(str(run_dir / "final_model.zip"))
     normalizer = model.get_vec_normalize_env()

@@ -1,0 +1,34 @@
+"""``--max-wall-time`` stops a recipe's training early and cleanly: final evaluation, saved model, honest step count."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_a_run_out_of_wall_time_stops_early_with_its_model_and_final_evaluation(tmp_path, run_training):
+    run_dir = tmp_path / "run"
+    budget = 1_000_000  # far more than the first rollout: only the wall-time limit can end this run
+    proc = run_training(run_dir, "--action-mode", "residual", "--total-timesteps", str(budget), "--max-wall-time", "0.01")
+    assert "--max-wall-time 0.01 s reached" in proc.stderr
+    assert (run_dir / "final_model.zip").is_file() and (run_dir / "final_vecnormalize.pkl").is_file()
+    steps = json.loads((run_dir / "throughput.json").read_text())["num_timesteps"]
+    assert 0 < steps < budget, "it stepped the env and stopped long before the budget"
+    with open(run_dir / "evaluations.csv", newline="") as f:
+        evaluated = [int(row["timesteps"]) for row in csv.DictReader(f)]
+    assert evaluated[0] == 0 and evaluated[-1] == steps, "the final evaluation scores the model as it stopped"
+
+
+@pytest.mark.parametrize("value", ["0", "-5"])
+def test_a_wall_time_that_is_not_positive_is_refused_by_name(tmp_path, value):
+    cmd = [sys.executable, "-m", "train.ppo", "--run-dir", str(tmp_path / "r"), "--max-wall-time", value]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and f"--max-wall-time={float(value)} is invalid: must be a positive" in proc.stderr
+    assert not (tmp_path / "r").exists(), "nothing is written for a refused command"
