@@ -188,6 +188,11 @@ class Args(RecipeArgs):
         "log_std_init": {"residual": -1.5, "velocity": -0.5},
     }
 
+    final_learning_rate: float | None = option(
+        None,
+        "anneal the step size linearly from --learning-rate to this over --total-timesteps (SB3's LinearSchedule of "
+        "the run's progress; a run stopped early by --max-wall-time stops partway); None: a constant step size",
+    )
     n_steps: int = option(64, "steps per slot per rollout")
     batch_size: int = option(8192)
     n_epochs: int = option(4)
@@ -268,6 +273,8 @@ def parse_args(
     args = args_type(**values)
     if args.action_mode not in ("velocity", "residual"):
         parser.error(f"--action-mode={args.action_mode!r} is invalid: must be velocity or residual")
+    if getattr(args, "final_learning_rate", None) is not None and not args.final_learning_rate > 0:
+        parser.error(f"--final-learning-rate={args.final_learning_rate} is invalid: must be a positive step size")
     if getattr(args, "max_wall_time", None) is not None and not args.max_wall_time > 0:
         parser.error(f"--max-wall-time={args.max_wall_time} is invalid: must be a positive number of seconds")
     for name, by_mode in args_type.MODE_DEFAULTS.items():
@@ -863,7 +870,7 @@ def field_selection(args: RecipeArgs) -> dict[str, Any]:
 def build_model(args: Args, venv: Any) -> Any:
     """A new SB3 PPO model on ``venv``; in residual mode its initial mean action is exactly zero."""
     from stable_baselines3 import PPO
-    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.utils import LinearSchedule, set_random_seed
 
     # Seed python, numpy and torch (the network and the action sampling) here; the training
     # episodes are seeded by the env (PPO(seed=...) would also reseed the VecEnv).
@@ -871,7 +878,9 @@ def build_model(args: Args, venv: Any) -> Any:
     model = PPO(
         "MlpPolicy",
         venv,
-        learning_rate=args.learning_rate,
+        learning_rate=args.learning_rate
+        if args.final_learning_rate is None
+        else LinearSchedule(args.learning_rate, args.final_learning_rate, 1.0),
         n_steps=args.n_steps,
         batch_size=args.batch_size,
         n_epochs=args.n_epochs,

@@ -1,4 +1,4 @@
-"""``--max-wall-time`` stops a recipe's training early and cleanly: final evaluation, saved model, honest step count."""
+"""Recipe options: ``--max-wall-time`` stops training early and cleanly; ``--final-learning-rate`` anneals the step size."""
 
 from __future__ import annotations
 
@@ -32,3 +32,24 @@ def test_a_wall_time_that_is_not_positive_is_refused_by_name(tmp_path, value):
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and f"--max-wall-time={float(value)} is invalid: must be a positive" in proc.stderr
     assert not (tmp_path / "r").exists(), "nothing is written for a refused command"
+
+
+def test_the_step_size_anneals_linearly_from_the_learning_rate_to_the_final_one(tmp_path, run_training):
+    from stable_baselines3 import PPO
+
+    run_dir = tmp_path / "run"
+    run_training(run_dir, "--total-timesteps", "512", "--learning-rate", "1e-3", "--final-learning-rate", "1e-4")
+    schedule = PPO.load(str(run_dir / "final_model.zip"), device="cpu").lr_schedule
+    assert (
+        schedule(1.0) == pytest.approx(1e-3) and schedule(0.5) == pytest.approx(5.5e-4) and schedule(0.0) == pytest.approx(1e-4)
+    )
+    constant = tmp_path / "constant"
+    run_training(constant, "--total-timesteps", "256", "--learning-rate", "1e-3")
+    schedule = PPO.load(str(constant / "final_model.zip"), device="cpu").lr_schedule
+    assert schedule(1.0) == schedule(0.0) == pytest.approx(1e-3), "without it the step size stays constant"
+
+
+def test_a_final_learning_rate_that_is_not_positive_is_refused_by_name(tmp_path):
+    cmd = [sys.executable, "-m", "train.ppo", "--run-dir", str(tmp_path / "r"), "--final-learning-rate", "0"]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "--final-learning-rate=0.0 is invalid: must be a positive step size" in proc.stderr
