@@ -130,6 +130,11 @@ class RecipeArgs:
         "(usv_formation_env.config.apply_overrides), e.g. obstacles=[] env.velocity_scale=6.0; repeatable, "
         "applied after a sibling recipe's",
     )
+    train_reward: tuple[str, ...] = option(
+        (),
+        "reward weights of the training episodes only, FIELD=VALUE of RewardConfig (e.g. collision=100): a training "
+        "signal, logged as the training returns; the periodic and final evaluations score the scenario's own reward",
+    )
     learning_rate: float = option(1e-4)
     gamma: float = option(
         0.9, "discount: 0.9 (a 1 s horizon) keeps the chaotic consequences of the funnel passage out of the advantages"
@@ -215,7 +220,7 @@ class Args(RecipeArgs):
     sde_sample_freq: int = option(-1, "steps between redraws of the gSDE noise (-1: once per rollout)")
 
 
-TUPLE_DEFAULTS = {"set": (), "curriculum": ()}
+TUPLE_DEFAULTS = {"set": (), "curriculum": (), "train_reward": ()}
 """Values of the arguments that take several values for an ``args.json`` of an earlier version that lacks them
 (else ``("all",)``, the ``policy_fields`` of those versions)."""
 
@@ -273,6 +278,10 @@ def parse_args(
     args = args_type(**values)
     if args.action_mode not in ("velocity", "residual"):
         parser.error(f"--action-mode={args.action_mode!r} is invalid: must be velocity or residual")
+    try:
+        training_reward(args)
+    except ValueError as error:
+        parser.error(str(error))
     if getattr(args, "final_learning_rate", None) is not None and not args.final_learning_rate > 0:
         parser.error(f"--final-learning-rate={args.final_learning_rate} is invalid: must be a positive step size")
     if getattr(args, "max_wall_time", None) is not None and not args.max_wall_time > 0:
@@ -353,7 +362,21 @@ def scenario_config(scenario: str, overrides: dict[str, Any], settings: Sequence
 
 def training_config(args: RecipeArgs):
     """The config of the training episodes: ``--scenario`` with ``--max-time`` and ``--set``."""
-    return scenario_config(args.scenario, scenario_overrides(args), args.set)
+    return scenario_config(args.scenario, scenario_overrides(args), [*args.set, *training_reward(args)])
+
+
+def training_reward(args: RecipeArgs) -> list[str]:
+    """The ``--train-reward`` weights as ``reward.FIELD=VALUE`` overrides; a malformed one raises ValueError."""
+    from usv_formation_env.config import RewardConfig
+
+    fields = [f.name for f in dataclasses.fields(RewardConfig)]
+    settings = []
+    for item in getattr(args, "train_reward", ()):
+        name, equals, value = item.partition("=")
+        if not equals or name not in fields:
+            raise ValueError(f"--train-reward {item!r} is invalid: must be FIELD=VALUE with FIELD one of {', '.join(fields)}")
+        settings.append(f"reward.{name}={value}")
+    return settings
 
 
 def make_training_env(args: RecipeArgs, heldout: set[int], seed_offset: int = 0):

@@ -53,3 +53,23 @@ def test_a_final_learning_rate_that_is_not_positive_is_refused_by_name(tmp_path)
     cmd = [sys.executable, "-m", "train.ppo", "--run-dir", str(tmp_path / "r"), "--final-learning-rate", "0"]
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "--final-learning-rate=0.0 is invalid: must be a positive step size" in proc.stderr
+
+
+def test_training_reward_weights_change_the_training_episodes_only():
+    from train.ppo import parse_args, scenario_config, scenario_overrides, training_config
+
+    args = parse_args(["--scenario", "funnel", "--train-reward", "collision=100", "clearance_violation=5"])
+    trained = training_config(args).reward
+    scored = scenario_config(args.scenario, scenario_overrides(args, evaluation=True), args.set).reward
+    assert (trained.collision, trained.clearance_violation) == (100.0, 5.0)
+    assert (scored.collision, scored.clearance_violation) == (10.0, 1.0), "the evaluations keep the scenario's reward"
+
+
+@pytest.mark.parametrize("item", ["collision", "speed=3", "=4"])
+def test_a_malformed_training_reward_is_refused_by_name(item, capsys):
+    from train.ppo import parse_args
+
+    with pytest.raises(SystemExit) as stop:
+        parse_args(["--train-reward", item])
+    assert stop.value.code == 2
+    assert f"--train-reward {item!r} is invalid: must be FIELD=VALUE with FIELD one of formation_error" in capsys.readouterr().err
