@@ -1,4 +1,18 @@
-"""What every baseline policy shares: resolving the env and checking the observations it is given."""
+"""What every baseline policy shares: resolving the env and checking the observations it is given.
+
+Batch act
+---------
+Beside ``policy(observations) -> {agent: action}`` in its PettingZoo env, a policy may act
+for B episodes at once: ``policy.act_batch(env, observations) -> actions``, with ``env`` a
+batched env (:class:`~usv_formation_env.batched.BatchedFleetEnv`, the core the PettingZoo
+env is the batch of one of) built from the policy's own env's config, observations
+(B, n, D) float32 of its last reset or step and actions (B, n, 2) float32 in [-1, 1].
+Episode b's actions are those the policy would give in the PettingZoo env in episode b's
+state, so that ``usv-formation evaluate --batched`` scores what the one-at-a-time path
+scores (:mod:`usv_formation_env.evaluation`). A stochastic policy may also have
+``reset_batch(seeds)``, called with the B episode seeds before the batch starts, the
+batch's ``reset(seed)``.
+"""
 
 from __future__ import annotations
 
@@ -59,6 +73,21 @@ class Policy:
         if missing:
             raise ValueError(f"observations lack live agent(s) {missing}: pass the dict returned by the last reset() or step()")
         return [a for a in env.agents if a in observations]
+
+    def _check_batch(self, env: Any, observations: Any) -> np.ndarray:
+        """``observations`` of the batched env ``env`` as an array (B, n, D); rejects another shape or action mode."""
+        if env.action_mode != self.env.action_mode:
+            raise ValueError(
+                f"the batched env is in action mode {env.action_mode!r}, the policy acts in {self.env.action_mode!r}: "
+                "build the batched env from the policy's env's config (policy.env.config)"
+            )
+        obs = np.asarray(observations)
+        expected = (env.num_envs, env.n_vessels, env.obs_dim)
+        if obs.shape != expected:
+            raise ValueError(
+                f"observations must be the batched env's array (num_envs, n_vessels, obs_dim) = {expected}, got shape {obs.shape}"
+            )
+        return obs
 
     def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         raise NotImplementedError

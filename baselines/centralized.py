@@ -49,3 +49,17 @@ class CentralizedPPOPolicy(ModelPolicy):
             raise ValueError(f"a centralised policy acts for the whole fleet {agents}; live agents: {live}")
         joint = self.saved.act(np.concatenate([observations[a] for a in agents]))
         return {a: joint[2 * k : 2 * k + 2] for k, a in enumerate(agents)}
+
+    def act_batch(self, env: Any, observations: np.ndarray) -> np.ndarray:
+        """The fleet's actions (B, n, 2) in every episode of the batched env ``env`` (see :mod:`baselines.base`).
+
+        Episode b's joint observation is its row (n, D) flattened in vessel order, the
+        ``possible_agents`` order of :meth:`__call__`; ValueError once a vessel is lost, as there.
+        """
+        obs = self._check_batch(env, observations)
+        lost = ~env.alive()
+        if lost.any():
+            raise ValueError(
+                f"a centralised policy acts for the whole fleet; lost vessels (episode, vessel): {np.argwhere(lost).tolist()}"
+            )
+        return self.saved.act(obs.reshape(obs.shape[0], -1)).reshape(*obs.shape[:2], -1)

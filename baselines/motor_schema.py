@@ -107,21 +107,24 @@ class MotorSchemaPolicy(Policy):
 
     def velocity(self) -> np.ndarray:
         """The motor schema command of the current state, NED, m/s, (n, 2)."""
-        env = self.env
+        return self.velocities(self.env)[0]
+
+    def velocities(self, env: Any) -> np.ndarray:
+        """The motor schema commands of every episode of ``env`` (this policy's env or a batched one), NED, m/s, (B, n, 2)."""
         state, sim = env.fleet_state, env.simulation
         guidance = env.config.guidance
         w = self.weights
         positions = state.positions
         sigma_bd, sigma_dot_bd = sim.barycenter_reference(state.time)
-        v_b = barycenter_velocity(guidance, positions, sigma_bd, sigma_dot_bd)  # (1, 2)
-        v_f = formation_velocity(guidance, positions, state.offsets)  # (1, n, 2)
+        v_b = barycenter_velocity(guidance, positions, sigma_bd, sigma_dot_bd)  # (B, 2)
+        v_f = formation_velocity(guidance, positions, state.offsets)  # (B, n, 2)
         nominal = w.barycenter * v_b[:, None, :] + w.formation * v_f
         # Every active schema counts: lift the cap on the number of avoidance tasks.
         every_task = dataclasses.replace(guidance, max_obstacle_tasks=sim.world.obstacles.num_obstacles + env.config.n_vessels)
         tasks = select_obstacle_tasks(every_task, positions, sim.world.obstacles, nominal)
         gain = np.where(tasks.active, guidance.lambda_o * (guidance.safe_distance - tasks.distance), 0.0)  # eq. (13)
         v_o = np.einsum("bnk,bnkc->bnc", gain, tasks.r_hat)
-        return (nominal + w.obstacle * v_o)[0]
+        return nominal + w.obstacle * v_o
 
     def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         agents = self._check_observations(observations)
@@ -133,3 +136,14 @@ class MotorSchemaPolicy(Policy):
             self.saturated_steps += 1
         action = velocity_to_action(velocity, scale)
         return {a: action[index[a]] for a in agents}
+
+    def act_batch(self, env: Any, observations: np.ndarray) -> np.ndarray:
+        """The motor schema actions (B, n, 2) in every episode of the batched env ``env`` (see :mod:`baselines.base`).
+
+        ``saturated_steps`` counts the episode-steps with a saturated command.
+        """
+        self._check_batch(env, observations)
+        velocity = self.velocities(env)
+        scale = env.config.env.velocity_scale
+        self.saturated_steps += int(np.count_nonzero(np.abs(velocity).max(axis=(1, 2)) > scale))
+        return velocity_to_action(velocity, scale)

@@ -56,3 +56,17 @@ class NSBPolicy(Policy):
         # env.nsb_action() is velocity_to_action(velocity, scale), cached per state.
         action = env.nsb_action()
         return {a: action[self._index[a]] for a in agents}
+
+    def act_batch(self, env: Any, observations: np.ndarray) -> np.ndarray:
+        """NSB's actions (B, n, 2) in every episode of the batched env ``env`` (see :mod:`baselines.base`).
+
+        The batched env's ``nsb_action()``, the array the PettingZoo env's is the row of
+        (zeros in the "residual" mode); ``saturated_steps`` counts the episode-steps with a
+        saturated command.
+        """
+        obs = self._check_batch(env, observations)
+        if env.action_mode == "residual":
+            return np.zeros((*obs.shape[:2], 2), dtype=np.float32)
+        velocity = env.nsb_guidance().velocity
+        self.saturated_steps += int(np.count_nonzero(np.abs(velocity).max(axis=(1, 2)) > env.config.env.velocity_scale))
+        return env.nsb_action()

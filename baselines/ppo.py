@@ -195,6 +195,16 @@ class ModelPolicy(Policy):
         actions = self.saved.act(np.stack([observations[a] for a in agents]))
         return {a: actions[k] for k, a in enumerate(agents)}
 
+    def act_batch(self, env: Any, observations: np.ndarray) -> np.ndarray:
+        """The model's actions (B, n, 2) in every episode of the batched env ``env`` (see :mod:`baselines.base`).
+
+        One forward pass over the B * n vessels' observations (a lost vessel's zero row
+        too: the env ignores its action). The network's output for one vessel equals
+        :meth:`__call__`'s up to the rounding of torch's float32 matrix products, which may
+        depend on the number of rows (docs/evaluation.md gives the measured difference).
+        """
+        return self.saved.act(self._check_batch(env, observations))
+
 
 class PPOPolicy(ModelPolicy):
     """A trained PPO model as a policy (:class:`ModelPolicy`), one network shared by every vessel."""

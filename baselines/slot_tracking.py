@@ -87,3 +87,9 @@ class SlotTrackingPolicy(Policy):
             settings.action_frame,
         )
         return {a: actions[k] for k, a in enumerate(agents)}
+
+    def act_batch(self, env: Any, observations: np.ndarray) -> np.ndarray:
+        """The slot-tracking actions (B, n, 2) in every episode of the batched env ``env`` (see :mod:`baselines.base`)."""
+        settings = env.config.env
+        obs = self._check_batch(env, observations)
+        return slot_tracking_action(obs, env.observation_layout, settings.velocity_scale, settings.action_frame)

@@ -4,8 +4,9 @@ Every cell of the grid, a (scenario, learner, training seed), trains the learner
 (:data:`train.learners.LEARNERS`: ``python -m MODULE *flags ...``) in a subprocess into
 ``OUT/cells/<scenario>__<learner>__seed<k>/``, with the same budget of agent-steps for every
 learner, and its saved model is then scored by :func:`usv_formation_env.evaluation.evaluate`
-(the code of ``usv-formation evaluate``: the project's one episode runner, one episode per
-seed) on held-out episode seeds that no training episode uses. The scripted references
+(the code of ``usv-formation evaluate --batched``: one episode per seed, all the seeds
+stepped as one batch of the env core, with the metrics of the one-at-a-time path) on
+held-out episode seeds that no training episode uses. The scripted references
 (:data:`train.learners.SCRIPTED`: NSB, Motor Schema, random) are scored on the same seeds of
 every scenario. A learned policy is scored in the env settings it was trained with (its
 run's ``--set``, e.g. ``env.action_frame=heading``, which changes how its actions are read,
@@ -406,7 +407,7 @@ def evaluate_cell(args: Args, cell: Cell, directory: Path, train_seconds: float 
     timed = float(run_args.get("throughput_seconds", 0.0)) > 0  # else the recipe timed a step or two
     start = time.perf_counter()
     spec = f"{learner.policy}:{directory}"
-    result = evaluate([spec], [cell.scenario], eval_seeds(args), max_time=args.max_time, overrides=overrides)
+    result = evaluate([spec], [cell.scenario], eval_seeds(args), max_time=args.max_time, overrides=overrides, batched=True)
     record = {
         "cell": cell.name,
         "scenario": cell.scenario,
@@ -430,6 +431,7 @@ def evaluate_cell(args: Args, cell: Cell, directory: Path, train_seconds: float 
             "resumed": _resumptions(directory),
         },
         "evaluation_wall_time_s": time.perf_counter() - start,
+        "evaluation_batched": result.batched[(cell.scenario, spec)],
         "machine": machine_info(),
     }
     _write_json(directory / CELL_FILE, record)
@@ -461,7 +463,7 @@ def scripted_results(args: Args, scenario: str, out: Path) -> dict[str, list[dic
         if stored.get("key") == key:
             return stored["episodes"]
     start = time.perf_counter()
-    result = evaluate(list(SCRIPTED), [scenario], eval_seeds(args), max_time=args.max_time)
+    result = evaluate(list(SCRIPTED), [scenario], eval_seeds(args), max_time=args.max_time, batched=True)
     episodes = {policy: _episodes(result, scenario, policy) for policy in SCRIPTED}
     _write_json(path, {"scenario": scenario, "key": key, "episodes": episodes})
     print(f"scored {', '.join(SCRIPTED)} on {scenario} in {time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)

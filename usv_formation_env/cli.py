@@ -9,8 +9,9 @@ Commands:
   runs N seeds in one batch and applies the acceptance checks of
   :mod:`usv_formation_env.acceptance`; exit status 1 if any seed fails one.
 - ``evaluate --policy NAME ... --scenario NAME ... --episodes K --seed S [--json PATH]
-  [--csv PATH] [--plot PATH] [--video-episodes N --video-dir DIR]``: scores policies on
-  the same seeds through the PettingZoo env (:mod:`usv_formation_env.evaluation`).
+  [--csv PATH] [--plot PATH] [--video-episodes N --video-dir DIR] [--batched]``: scores policies on
+  the same seeds through the PettingZoo env, or with ``--batched`` all the seeds as one
+  batch of the env core (:mod:`usv_formation_env.evaluation`).
 - ``benchmark [--quick] [--json PATH] [--no-competitors] [--baseline-tree PATH] [--set KEY=VALUE ...]``: env-steps/s of the
   PettingZoo and batched envs beside MPE and VMAS (:mod:`usv_formation_env.benchmark`).
 - ``soak --steps N [--seed S] [--num-envs B ...] [--segment-steps T] [--faults on|random|off] [--out PATH]
@@ -294,6 +295,11 @@ def _add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", type=Path, default=None, help="write a comparison plot (PNG; needs the plot extra)")
     parser.add_argument("--video-episodes", type=int, default=0, metavar="N", help="GIFs of the first N episodes of each policy")
     parser.add_argument("--video-dir", type=Path, default=None, help="directory of the GIFs (with --video-episodes)")
+    parser.add_argument(
+        "--batched",
+        action="store_true",
+        help="step all the seeds of a policy as one batch of the env core (the same metrics, faster; no videos)",
+    )
     _add_max_time_argument(parser)
     add_set_argument(parser)
 
@@ -327,6 +333,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
                 progress=progress,
                 video_episodes=args.video_episodes,
                 video_dir=args.video_dir,
+                batched=args.batched,
             )
     except PolicyUnavailableError as exc:
         print(f"{PROG} evaluate: error: {exc}", file=sys.stderr)

@@ -1,7 +1,8 @@
 """Score policies on the same scenarios and seeds: the logic of ``usv-formation evaluate``.
 
 Every policy runs one episode per seed S, S+1, ..., S+K-1 of every scenario through the
-PettingZoo env ``usv_formation_v0`` (the env as is, one episode after the other), and is
+PettingZoo env ``usv_formation_v0`` (the env as is, one episode after the other; or all
+the seeds as one batch, "Batched scoring" below), and is
 scored by the env's own team reward and ``infos[agent]["metrics"]``, so NSB, Motor
 Schema, random and learned policies are compared by exactly the same numbers.
 
@@ -34,6 +35,25 @@ metric                       per episode                                        
 Every episode runs to the env's end (truncation at the mission's end, or termination
 with ``collision_handling="terminate"``) under a hard cap of
 ``config.simulation.guidance_steps + 1`` steps.
+
+Batched scoring
+---------------
+``evaluate(..., batched=True)`` (``usv-formation evaluate --batched``, the leaderboard's
+path) steps all the seeds of a policy and scenario as one batch of the env core that the
+PettingZoo env is the batch of one of (:func:`run_batched`:
+:func:`usv_formation_env.episodes.run_batch` over a
+:class:`~usv_formation_env.batched.BatchedFleetEnv` of the policy's env's config), with
+the policy's batch act ``act_batch(env, observations (B, n, D)) -> actions (B, n, 2)``
+(:mod:`baselines.base`) and ``reset_batch(seeds)`` where it has one (the random policy:
+episode b draws from the stream of seed b, as in the one-at-a-time path). Episode b
+starts as ``reset(seed=seeds[b])`` starts and is summarised up to its own end by the same
+:func:`~usv_formation_env.episodes.summarize_episode`, so the metrics, their names and
+the per-episode summaries are those of the one-at-a-time path: equal for the scripted
+policies to the rounding of the core's batched arithmetic, and for the learned ones to
+torch's float32 rounding of one forward pass over B * n rows instead of n
+(docs/evaluation.md gives the measured differences). A policy without ``act_batch``, or
+with ``reset`` and no ``reset_batch``, runs one episode after the other even then
+(``EvaluationResult.batched`` records which path each policy took); videos need that path.
 
 Intervals
 ---------
@@ -109,11 +129,13 @@ __all__ = [
     "EvaluationResult",
     "PolicyNotFoundError",
     "PolicyUnavailableError",
+    "batch_capable",
     "evaluate",
     "interval",
     "load_policy",
     "policy_names",
     "register_policy",
+    "run_batched",
     "run_episode",
 ]
 
@@ -213,12 +235,18 @@ def _register_builtin_policies() -> None:
     def random(make_env: EnvMaker, _: str | None) -> Any:
         from baselines import RandomPolicy
 
+        def stream(seed: int) -> np.random.Generator:
+            # spawn_key 2: apart from the env's pose (the seed itself) and world (1) streams.
+            return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2,)))
+
         class EpisodeSeededRandomPolicy(RandomPolicy):
-            """RandomPolicy drawing each episode's actions from a stream of the episode seed."""
+            """RandomPolicy drawing each episode's actions from a stream of the episode seed, in either path."""
 
             def reset(self, seed: int) -> None:
-                # spawn_key 2: apart from the env's pose (the seed itself) and world (1) streams.
-                self.rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2,)))
+                self.rng = stream(seed)
+
+            def reset_batch(self, seeds: Sequence[int]) -> None:
+                self.batch_rngs = [stream(seed) for seed in seeds]
 
         return EpisodeSeededRandomPolicy(make_env("velocity"))
 
@@ -321,6 +349,41 @@ def run_episode(
     return metrics, frames
 
 
+def batch_capable(policy: Any) -> bool:
+    """Whether ``policy`` can be scored by :func:`run_batched`: it has ``act_batch``, and ``reset_batch`` if it has ``reset``."""
+    if not callable(getattr(policy, "act_batch", None)):
+        return False
+    return not callable(getattr(policy, "reset", None)) or callable(getattr(policy, "reset_batch", None))
+
+
+def run_batched(policy: Any, seeds: Sequence[int]) -> list[dict[str, float]]:
+    """One episode of ``policy`` per seed, all stepped as one batch of the env core: their metrics, in seed order.
+
+    The batch is a :class:`~usv_formation_env.batched.BatchedFleetEnv` of ``len(seeds)``
+    episodes built from the config of the policy's own env (its action mode, settings and
+    world sampler), which restarts slot b from ``seeds[b]`` exactly as the PettingZoo env's
+    ``reset(seed=seeds[b])`` starts; it is stepped by
+    :func:`usv_formation_env.episodes.run_batch` with ``policy.act_batch(batch,
+    observations)`` (:mod:`baselines.base`), after ``policy.reset_batch(seeds)`` if the
+    policy has it. Each episode is summarised up to its own end by
+    :func:`~usv_formation_env.episodes.summarize_episode`, as in :func:`run_episode`.
+    """
+    from .batched import BatchedFleetEnv
+    from .episodes import run_batch
+
+    if not batch_capable(policy):
+        raise TypeError(
+            f"{type(policy).__name__} cannot act in a batch: it needs act_batch(env, observations), and reset_batch(seeds) "
+            "beside its reset(seed); score it one episode after the other (evaluate(..., batched=False))"
+        )
+    seeds = [int(s) for s in seeds]
+    batch = BatchedFleetEnv(policy.env.config, num_envs=len(seeds), autoreset=True)
+    reset = getattr(policy, "reset_batch", None)
+    if callable(reset):
+        reset(seeds)
+    return run_batch(batch, lambda observations: policy.act_batch(batch, observations), seeds)
+
+
 def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_")
 
@@ -350,6 +413,8 @@ class EvaluationResult:
         episodes: ``episodes[scenario][policy]`` is the list of per-episode metric dicts,
             in seed order.
         seconds: wall time of each (scenario, policy) pair, s.
+        batched: whether each (scenario, policy) pair was stepped as one batch
+            (:func:`run_batched`) or one episode after the other.
         videos: the GIFs written.
     """
 
@@ -358,6 +423,7 @@ class EvaluationResult:
     seeds: list[int]
     episodes: dict[str, dict[str, list[dict[str, float]]]] = field(default_factory=dict)
     seconds: dict[tuple[str, str], float] = field(default_factory=dict)
+    batched: dict[tuple[str, str], bool] = field(default_factory=dict)
     videos: list[Path] = field(default_factory=list)
 
     def summary(self, scenario: str) -> dict[str, Any]:
@@ -468,6 +534,7 @@ def evaluate(
     video_episodes: int = 0,
     video_dir: Path | None = None,
     video_every: int = 10,
+    batched: bool = False,
 ) -> EvaluationResult:
     """Run every policy for one episode per seed on every scenario (see the module docstring).
 
@@ -481,6 +548,11 @@ def evaluate(
         video_episodes: write a GIF of the first this many episodes of every policy and
             scenario into ``video_dir`` (rendering slows those episodes down).
         video_every: steps between video frames (10 steps = 1 s of mission per frame).
+        batched: step all the seeds of a policy and scenario as one batch of the env core
+            (:func:`run_batched`), for the policies that can act in a batch
+            (:func:`batch_capable`); the others, and every policy without it, run one
+            episode after the other. The same metrics either way (module docstring,
+            "Batched scoring"); no videos.
     """
     from .env.parallel import parallel_env
     from .scenarios import SCENARIOS, make_config
@@ -499,6 +571,8 @@ def evaluate(
         raise ConfigError("--video-episodes needs a non-negative count and --video-dir")
     if video_every < 1:
         raise ConfigError(f"video_every={video_every} is invalid: must be >= 1")
+    if batched and video_episodes:
+        raise ConfigError("--batched steps the episodes together and renders none: drop --batched to record videos")
     mission = {} if max_time is None else {"max_time": max_time}
     configs = {name: apply_overrides(make_config(name, **mission), overrides) for name in scenarios}
     render_mode = "rgb_array" if video_episodes else None
@@ -514,17 +588,25 @@ def evaluate(
             start = time.perf_counter()
             policy = load_policy(spec, make_env)
             env = policy.env
-            runs = []
-            for k, seed in enumerate(seeds):
-                record_video = k < video_episodes
-                metrics, frames = run_episode(env, policy, seed, frame_every=video_every if record_video else None)
-                runs.append(metrics)
-                if record_video:
-                    name = f"{_slug(scenario)}_{_slug(spec)}_seed{seed}.gif"
-                    result.videos.append(save_gif(frames, Path(video_dir) / name, env.config.env.render_fps))
-                done += 1
+            together = batched and batch_capable(policy)
+            result.batched[(scenario, spec)] = together
+            if together:
+                runs = run_batched(policy, seeds)
+                done += len(seeds)
                 if progress is not None:
                     progress(done, total)
+            else:
+                runs = []
+                for k, seed in enumerate(seeds):
+                    record_video = k < video_episodes
+                    metrics, frames = run_episode(env, policy, seed, frame_every=video_every if record_video else None)
+                    runs.append(metrics)
+                    if record_video:
+                        name = f"{_slug(scenario)}_{_slug(spec)}_seed{seed}.gif"
+                        result.videos.append(save_gif(frames, Path(video_dir) / name, env.config.env.render_fps))
+                    done += 1
+                    if progress is not None:
+                        progress(done, total)
             env.close()
             result.episodes[scenario][spec] = runs
             result.seconds[(scenario, spec)] = time.perf_counter() - start
