@@ -41,12 +41,21 @@ _RESIDUAL_LADDER = (
 observation fields, with the residual's zero-initialised output, a smaller step size and staggered
 first episodes (the recipe of ``train/models/residual_dead_end``, docs/training.md)."""
 
+_SCRATCH_FAST = (
+    "--stagger-starts", "--num-envs", "64", "--batch-size", "4096", "--n-epochs", "5", "--net-arch", "64", "64",
+    "--final-learning-rate", "1e-4",
+)  # fmt: skip
+"""PPO from scratch, the ladder's recipe made faster: staggered first episodes, 64 x 64 networks, 5 epochs of
+minibatches of 4,096 over rollouts of 64 episodes, the step size annealed from 1e-3 to 1e-4 (the recipe of
+``train/models/ppo_scratch_transit``, docs/training.md "A faster recipe")."""
+
 LEARNERS: dict[str, Learner] = {
     learner.name: learner
     for learner in (
         Learner(
             name="ppo",
             module="train.ppo_scratch",
+            flags=_SCRATCH_FAST,
             policy="ppo",
             description="PPO from scratch, velocity actions, one network shared by every vessel",
         ),
