@@ -54,7 +54,9 @@ class CentralizedPPOPolicy(ModelPolicy):
         """The fleet's actions (B, n, 2) in every episode of the batched env ``env`` (see :mod:`baselines.base`).
 
         Episode b's joint observation is its row (n, D) flattened in vessel order, the
-        ``possible_agents`` order of :meth:`__call__`; ValueError once a vessel is lost, as there.
+        ``possible_agents`` order of :meth:`__call__`, one forward pass per episode as there
+        (see :meth:`baselines.ppo.ModelPolicy.act_batch` for why); ValueError once a vessel
+        is lost, as there.
         """
         obs = self._check_batch(env, observations)
         lost = ~env.alive()
@@ -62,4 +64,4 @@ class CentralizedPPOPolicy(ModelPolicy):
             raise ValueError(
                 f"a centralised policy acts for the whole fleet; lost vessels (episode, vessel): {np.argwhere(lost).tolist()}"
             )
-        return self.saved.act(obs.reshape(obs.shape[0], -1)).reshape(*obs.shape[:2], -1)
+        return np.stack([self.saved.act(row.reshape(-1)).reshape(-1, 2) for row in obs])

@@ -198,12 +198,19 @@ class ModelPolicy(Policy):
     def act_batch(self, env: Any, observations: np.ndarray) -> np.ndarray:
         """The model's actions (B, n, 2) in every episode of the batched env ``env`` (see :mod:`baselines.base`).
 
-        One forward pass over the B * n vessels' observations (a lost vessel's zero row
-        too: the env ignores its action). The network's output for one vessel equals
-        :meth:`__call__`'s up to the rounding of torch's float32 matrix products, which may
-        depend on the number of rows (docs/evaluation.md gives the measured difference).
+        One forward pass per episode over the observations of its live vessels, the rows
+        :meth:`__call__` passes in that episode's state (a lost vessel's action is 0, which
+        the env ignores). Not one pass over all B * n rows: torch's float32 matrix products
+        round differently for a different number of rows (by one unit in the last place of
+        an action, measured), and a mission amplifies that into another episode, so only
+        passes of the same rows give the one-at-a-time path's episodes exactly.
         """
-        return self.saved.act(self._check_batch(env, observations))
+        obs = self._check_batch(env, observations)
+        alive = env.alive()
+        actions = np.zeros((*obs.shape[:2], 2), dtype=np.float32)
+        for b in range(len(obs)):
+            actions[b, alive[b]] = self.saved.act(obs[b, alive[b]])
+        return actions
 
 
 class PPOPolicy(ModelPolicy):

@@ -98,21 +98,22 @@ def test_batched_scoring_renders_no_videos(tmp_path):
         evaluate(["nsb"], ["open_water"], [0], max_time=1.0, batched=True, video_episodes=1, video_dir=tmp_path)
 
 
-def test_cli_evaluate_batched_writes_the_same_json(tmp_path):
-    def run(*extra: str) -> dict:
-        out = tmp_path / f"eval{len(extra)}.json"
-        args = ["--policy", "nsb", "--policy", "random", "--scenario", "transit", "--episodes", "2", "--max-time", "3"]
-        proc = subprocess.run(
-            [sys.executable, "-m", "usv_formation_env.cli", "evaluate", *args, "--json", str(out), *extra],
-            capture_output=True,
-            text=True,
-            timeout=120,
-            cwd=REPO,
-        )
-        assert proc.returncode == 0, proc.stdout + proc.stderr
-        return json.loads(out.read_text())
+def test_cli_evaluate_batched_writes_the_one_at_a_time_json(tmp_path):
+    from usv_formation_env.config import json_safe
 
-    assert run("--batched") == run()
+    out = tmp_path / "eval.json"
+    args = ["--policy", "nsb", "--policy", "random", "--scenario", "transit", "--episodes", "2", "--max-time", "3"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "usv_formation_env.cli", "evaluate", *args, "--json", str(out), "--batched"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=REPO,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    one = evaluate(["nsb", "random"], ["transit"], [0, 1], max_time=3.0)
+    expected = json.loads(json.dumps(json_safe(one.to_json())))
+    assert json.loads(out.read_text()) == {**expected, "overrides": []}
 
 
 # ------------------------------------------------------------------------------------ learned policies
@@ -140,10 +141,6 @@ def saved_run(tmp_path: Path, algorithm: str, action_mode: str = "velocity", cen
     return run_dir
 
 
-LEARNED_TOLERANCE = 1e-6
-"""Relative tolerance of a learned policy's per-episode metrics between the two paths (see docs/evaluation.md)."""
-
-
 @pytest.mark.parametrize(
     ("kind", "algorithm", "action_mode", "centralized"),
     [
@@ -154,10 +151,11 @@ LEARNED_TOLERANCE = 1e-6
     ],
 )
 def test_a_learned_policy_scores_the_same_episodes_in_a_batch(tmp_path, kind, algorithm, action_mode, centralized):
+    """Exactly: one forward pass of n rows per episode, as one at a time (one pass of B * n rows would round otherwise)."""
     spec = f"{kind}:{saved_run(tmp_path, algorithm, action_mode, centralized)}"
     one, batch = both_paths([spec], "funnel")
     assert batch.batched[("funnel", spec)]
     singles, together = one.episodes["funnel"][spec], batch.episodes["funnel"][spec]
     assert len({e["return"] for e in singles}) == len(SEEDS), "the seeds' episodes differ"
     for seed, single, batched in zip(SEEDS, singles, together):
-        assert batched == pytest.approx(single, rel=LEARNED_TOLERANCE, abs=1e-9), f"seed {seed}"
+        assert batched == single, f"seed {seed}"
