@@ -6,16 +6,40 @@ is missing). To run a test on some backends only, or to mark one of them slow,
 parametrise it indirectly::
 
     @pytest.mark.parametrize("backend", ["numba", pytest.param("numpy", marks=pytest.mark.slow)], indirect=True)
+
+Under pytest-xdist (``-n``, the README's test command) the controller first fills numba's
+on-disk cache with the compiled loops (:func:`compile_kernels`), so that no worker and no
+subprocess compiles its own copy, and the workers run the checks marked ``slow`` first,
+handed out one at a time (see :func:`pytest_collection_modifyitems`).
 """
 
 from __future__ import annotations
 
 import importlib.util
+import subprocess
+import sys
+import time
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 BACKENDS = ("numpy", "numba")
+
+_KERNEL_WARM_UP = """
+import sys
+import numpy as np
+import usv_formation_env as usv
+from usv_formation_env.kernels import PARALLEL_MIN_BATCH
+batch = PARALLEL_MIN_BATCH if sys.argv[1] == "parallel" else 1
+env = usv.batched_env(num_envs=batch, action_mode="residual", max_time=0.2)
+env.reset(seed=0)
+env.step(np.zeros((batch, env.n_vessels, 2), np.float32))
+"""
+"""One step of a batched env in residual mode: it runs every compiled loop (NSB, advance, observation, score)
+of the serial kind (batch 1, as the PettingZoo env) or the parallel kind (batch PARALLEL_MIN_BATCH)."""
+
+_WARM_UP_REPORT = pytest.StashKey[str]()
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -40,3 +64,64 @@ def _backend_fixture(request: pytest.FixtureRequest) -> str:
 def _backend_config_fixture(backend: str) -> dict[str, Any]:
     """The nested override that selects ``backend``, for ``make_config(config=...)`` and the env constructors."""
     return {"simulation": {"backend": backend}}
+
+
+def compile_kernels(cwd: Path) -> str:
+    """Fill numba's on-disk cache with the serial and the parallel compiled loops, in two processes at once.
+
+    A process that finds the cache empty compiles each of the eight loops it calls (about half a
+    minute of CPU each); two xdist workers started on an empty cache (a clean clone) would both
+    compile all of them, and so would every training or CLI subprocess a test starts meanwhile.
+    Compiled here first, they are loaded from the cache (under a second) by every later process.
+    A failure is reported, not raised: the tests that call the loops then fail with the error.
+
+    Returns the line that :func:`pytest_report_header` prints (wall seconds taken, or the failure).
+    """
+    start = time.perf_counter()
+    kinds = ("serial", "parallel")
+    runs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _KERNEL_WARM_UP, kind], cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        )
+        for kind in kinds
+    ]
+    failures = []
+    for kind, run in zip(kinds, runs):
+        err = run.communicate()[1].strip().splitlines()
+        if run.returncode:
+            failures.append(f"the {kind} loops: exit {run.returncode}: {err[-1] if err else 'no output'}")
+    if failures:
+        return f"numba kernels: compiling them before the workers started failed ({'; '.join(failures)})"
+    return (
+        f"numba kernels: compiled (or loaded from the cache) before the workers started, in {time.perf_counter() - start:.0f} s"
+    )
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """In the xdist controller: hand tests out one at a time, and compile the numba kernels before the workers start.
+
+    One at a time (``--maxschedchunk=1`` unless given): xdist's load scheduling otherwise sends
+    each worker a first block of a quarter of its share of the tests, which would hold every
+    slow check that :func:`pytest_collection_modifyitems` puts first.
+    """
+    if hasattr(config, "workerinput") or config.getoption("dist", "no") != "load":
+        return  # an xdist worker, or no xdist load distribution
+    if config.getoption("maxschedchunk") is None:
+        config.option.maxschedchunk = 1
+    if not config.getoption("collectonly") and importlib.util.find_spec("numba") is not None:
+        config.stash[_WARM_UP_REPORT] = compile_kernels(config.invocation_params.dir)
+
+
+def pytest_report_header(config: pytest.Config) -> str | None:
+    return config.stash.get(_WARM_UP_REPORT, None)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """In an xdist worker: the checks marked ``slow`` first, in their collected order, then the others.
+
+    Every worker collects and sorts alike, so the controller sees one order; handed out one at a
+    time from the front, the long checks start while the many short ones remain to fill the
+    other worker, rather than one of them starting last and running alone at the end.
+    """
+    if hasattr(config, "workerinput"):
+        items.sort(key=lambda item: item.get_closest_marker("slow") is None)
