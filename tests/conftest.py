@@ -10,7 +10,7 @@ parametrise it indirectly::
 Under pytest-xdist (``-n``, the README's test command) the controller first fills numba's
 on-disk cache with the compiled loops (:func:`compile_kernels`), so that no worker and no
 subprocess compiles its own copy, and the workers run the checks marked ``slow`` first,
-handed out one at a time (see :func:`pytest_collection_modifyitems`).
+handed out one at a time (see :func:`pytest_configure` and :func:`pytest_collection_modifyitems`).
 """
 
 from __future__ import annotations
@@ -100,13 +100,16 @@ def compile_kernels(cwd: Path) -> str:
 def pytest_configure(config: pytest.Config) -> None:
     """In the xdist controller: hand tests out one at a time, and compile the numba kernels before the workers start.
 
-    One at a time (``--maxschedchunk=1`` unless given): xdist's load scheduling otherwise sends
-    each worker a first block of a quarter of its share of the tests, which would hold every
-    slow check that :func:`pytest_collection_modifyitems` puts first.
+    The README's command distributes with ``--dist loadgroup``: one test at a time, but the tests
+    that share a module-scoped fixture (see :func:`pytest_collection_modifyitems`) as one unit,
+    so that one worker computes the fixture once. Under plain ``-n`` (``--dist load``),
+    ``--maxschedchunk=1`` unless given: xdist's load scheduling otherwise sends each worker a
+    first block of a quarter of its share of the tests, which would hold every slow check that
+    :func:`pytest_collection_modifyitems` puts first.
     """
-    if hasattr(config, "workerinput") or config.getoption("dist", "no") != "load":
-        return  # an xdist worker, or no xdist load distribution
-    if config.getoption("maxschedchunk") is None:
+    if hasattr(config, "workerinput") or config.getoption("dist", "no") == "no":
+        return  # an xdist worker, or no xdist distribution
+    if config.getoption("dist") == "load" and config.getoption("maxschedchunk") is None:
         config.option.maxschedchunk = 1
     if not config.getoption("collectonly") and importlib.util.find_spec("numba") is not None:
         config.stash[_WARM_UP_REPORT] = compile_kernels(config.invocation_params.dir)
@@ -116,12 +119,27 @@ def pytest_report_header(config: pytest.Config) -> str | None:
     return config.stash.get(_WARM_UP_REPORT, None)
 
 
+def _uses_a_module_fixture(item: pytest.Item) -> bool:
+    """Whether ``item`` requests a fixture of module scope (set up once per module and process)."""
+    fixture_info = getattr(item, "_fixtureinfo", None)  # test functions have one, other items (doctests) may not
+    if fixture_info is None:
+        return False
+    return any(defs and defs[-1].scope == "module" for defs in fixture_info.name2fixturedefs.values())
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """In an xdist worker: the checks marked ``slow`` first, in their collected order, then the others.
 
     Every worker collects and sorts alike, so the controller sees one order; handed out one at a
     time from the front, the long checks start while the many short ones remain to fill the
-    other worker, rather than one of them starting last and running alone at the end.
+    other worker, rather than one of them starting last and running alone at the end. The tests
+    of a module that request a module-scoped fixture (a trained model, a finished grid) form one
+    ``xdist_group`` (used by ``--dist loadgroup``), so that the fixture is computed once, not on
+    every worker that draws one of them.
     """
-    if hasattr(config, "workerinput"):
-        items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+    if not hasattr(config, "workerinput"):
+        return
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+    for item in items:
+        if _uses_a_module_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
