@@ -4,16 +4,13 @@ from __future__ import annotations
 
 import importlib
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from train.learners import LEARNERS, get_learner
+from usv_formation_env.cli import main
 from usv_formation_env.evaluation import evaluate, policy_names
-
-REPO = Path(__file__).resolve().parents[2]
 
 
 def _parse(name: str, *extra: str):
@@ -51,7 +48,7 @@ def _settings(run_dir: Path) -> list[str]:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(LEARNERS))
-def test_every_learner_trains_resumes_and_is_scored_deterministically_by_evaluate(name, tmp_path, run_training):
+def test_every_learner_trains_resumes_and_is_scored_deterministically_by_evaluate(name, tmp_path, run_training, capsys):
     learner = LEARNERS[name]
     run_dir = tmp_path / name
     common = ("--total-timesteps", "256", "--checkpoint-freq", "256", "--eval-freq", "0")
@@ -67,12 +64,10 @@ def test_every_learner_trains_resumes_and_is_scored_deterministically_by_evaluat
 
     spec = f"{learner.policy}:{run_dir}"
     out = tmp_path / "evaluation.json"
-    cmd = [sys.executable, "-m", "usv_formation_env.cli", "evaluate", "--policy", spec, "--episodes", "1",
-           "--seed", "900000", "--max-time", "3", "--json", str(out)]  # fmt: skip
+    args = ["evaluate", "--policy", spec, "--episodes", "1", "--seed", "900000", "--max-time", "3", "--json", str(out)]
     for setting in _settings(run_dir):
-        cmd += ["--set", setting]
-    cli = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=120)
-    assert cli.returncode == 0, cli.stderr[-3000:]
+        args += ["--set", setting]
+    assert main(args) == 0, capsys.readouterr().err[-3000:]  # the CLI in this process: no second interpreter to start
     scored = json.loads(out.read_text())["policies"][spec]["return"]["mean"]
 
     first, second = (
