@@ -102,7 +102,10 @@ class Args:
     """Arguments of the leaderboard (each is a ``--flag``; ``python -m train.leaderboard --help``)."""
 
     scenarios: tuple[str, ...] = option(DEFAULT_SCENARIOS, "scenarios of the grid (registered names)")
-    learners: tuple[str, ...] = option(tuple(LEARNERS), "learners of the grid (names in train/learners.py)")
+    learners: tuple[str, ...] = option(
+        tuple(LEARNERS),
+        "learners of the grid (names in train/learners.py; EXTRA_LEARNERS' rllib_residual_ppo needs the rllib extra)",
+    )
     seeds: tuple[int, ...] = option((0, 1, 2), "training seeds of every scenario and learner (at least 3 for a published grid)")
     budget: int = option(
         1_000_000, "training agent-steps of every cell (the recipes' --total-timesteps), the same for every learner"
@@ -113,7 +116,9 @@ class Args:
     max_time: float | None = option(
         None, "mission length of training and evaluation, s (default: each scenario's); short missions are for --quick"
     )
-    torch_threads: int = option(1, "torch threads of every training run and of the evaluations")
+    torch_threads: int = option(
+        1, "torch threads of every training run, and torch and numba threads of the evaluations (limit_threads)"
+    )
     throughput_seconds: float = option(
         0.0,
         "the recipes' --throughput-seconds (timing the env alone before training); 0: not timed, because the "
@@ -322,12 +327,22 @@ def recipe_command(args: Args, cell: Cell, directory: Path, resume: bool) -> lis
 
 def cell_state(directory: Path) -> str:
     """Where a cell stands: ``evaluated`` (``cell.json``), ``trained`` (final model and throughput),
-    ``interrupted`` (checkpoints, no final model), ``new`` (nothing to resume from)."""
+    ``interrupted`` (checkpoints, no final model), ``new`` (nothing to resume from).
+
+    The final model is an SB3 recipe's ``final_model.zip`` or :mod:`train.rllib`'s checkpoint
+    ``final/``; a checkpoint, an SB3 ``checkpoints/*.zip`` or an RLlib ``checkpoints/iter_N/``
+    with its ``progress.json`` (what ``--resume`` restores).
+    """
+    from baselines.ppo import MODEL_FILE
+    from baselines.rllib import MODULE_PATH
+
     if (directory / CELL_FILE).is_file():
         return "evaluated"
-    if (directory / "final_model.zip").is_file() and (directory / "throughput.json").is_file():
+    final = (directory / MODEL_FILE).is_file() or (directory / "final" / MODULE_PATH).is_dir()
+    if final and (directory / "throughput.json").is_file():
         return "trained"
-    if any((directory / "checkpoints").glob("*.zip")):
+    checkpoints = directory / "checkpoints"
+    if any(checkpoints.glob("*.zip")) or any(checkpoints.glob("iter_*/progress.json")):
         return "interrupted"
     return "new"
 
@@ -900,17 +915,30 @@ def compute_cell(args: Args, cell: Cell) -> tuple[dict[str, Any], float | None]:
     return evaluate_cell(args, cell, directory, seconds), seconds
 
 
+def limit_threads(threads: int) -> None:
+    """Run the evaluations of this process on ``threads`` cores: torch's intra-op threads (the learned policies'
+    inference) and numba's parallel loops over the episodes of a batch (batches of 16 or more run on every core
+    otherwise, and under load their threads wait for each other); the outputs do not change."""
+    try:
+        import torch
+
+        torch.set_num_threads(threads)
+    except ImportError:
+        pass
+    try:
+        import numba
+
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    except ImportError:
+        pass
+
+
 def _cell_trial(config: Mapping[str, Any], args: Args) -> None:
     """A Ray Tune trial: compute the cell ``config["cell"]`` of the grid ``args`` and report its mean return and node."""
     import ray
     from ray import tune
 
-    try:
-        import torch
-
-        torch.set_num_threads(args.torch_threads)
-    except ImportError:
-        pass
+    limit_threads(args.torch_threads)
     cell = next(c for c in grid_cells(args) if c.name == config["cell"])
     record, seconds = compute_cell(args, cell)
     node = ray.get_runtime_context().get_node_id()
@@ -991,12 +1019,7 @@ def run_grid_ray(args: Args) -> tuple[dict[str, dict[str, Any]], list[str]]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Compute the selected cells of the grid and write the report over every finished cell (see the module docstring)."""
     args = parse_args(argv)
-    try:
-        import torch
-
-        torch.set_num_threads(args.torch_threads)  # the learned policies' inference in the evaluations
-    except ImportError:
-        pass
+    limit_threads(args.torch_threads)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     try:

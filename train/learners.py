@@ -2,7 +2,8 @@
 
 A recipe is run as ``python -m MODULE *flags --scenario S --seed K --total-timesteps N
 --run-dir DIR --eval-scenarios S --eval-seeds SEEDS --eval-episodes E --no-progress-bar``
-and leaves in ``DIR`` what :mod:`train.ppo` leaves: ``final_model.zip``, ``evaluations.csv``
+and leaves in ``DIR`` what :mod:`train.ppo` leaves: ``final_model.zip`` (:mod:`train.rllib`:
+the checkpoint ``final/``, and ``checkpoints/iter_N/`` for the SB3 recipes' ``checkpoints/*.zip``), ``evaluations.csv``
 (columns :data:`train.ppo.EVAL_COLUMNS`, agent-steps in the first), ``throughput.json``
 (with ``env_seconds`` and ``env_share``, :func:`train.ppo.train`), ``args.json`` and
 ``env_config.json``; ``usv-formation evaluate --policy POLICY:DIR`` scores the model.
@@ -16,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["LEARNERS", "SCRIPTED", "Learner", "get_learner"]
+__all__ = ["EXTRA_LEARNERS", "LEARNERS", "SCRIPTED", "Learner", "get_learner"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -28,6 +29,7 @@ class Learner:
     flags: tuple[str, ...] = ()  # recipe flags that make this learner (before the cell's own)
     policy: str  # the ``usv-formation evaluate`` policy kind that loads a run directory: ``POLICY:DIR``
     description: str
+    extra: str | None = None  # the pip extra the recipe needs beyond ``train`` (:data:`EXTRA_LEARNERS`)
 
 
 _RESIDUAL_LADDER = (
@@ -40,6 +42,14 @@ _RESIDUAL_LADDER = (
 """Residual PPO over the speed-limited NSB of the ladder: the from-scratch recipe's horizon, frame and
 observation fields, with the residual's zero-initialised output, a smaller step size and staggered
 first episodes (the recipe of ``train/models/residual_dead_end``, docs/training.md)."""
+
+_RLLIB_RESIDUAL = (
+    "--action-mode", "residual", "--set", "env.action_frame=heading", "--policy-fields", "all",
+    "--num-env-runners", "1", "--num-envs-per-env-runner", "8",
+)  # fmt: skip
+"""Residual PPO on RLlib (``train.rllib``): the residual_ppo learner's action frame and observation fields, the
+RLlib recipe's own optimisation settings (those of its paper2006 acceptance run, docs/scale-out.md) and that run's
+sampling, one env runner of 8 episodes beside the learner."""
 
 LEARNERS: dict[str, Learner] = {
     learner.name: learner
@@ -78,7 +88,22 @@ LEARNERS: dict[str, Learner] = {
         ),
     )
 }
-"""Every learner by name."""
+"""The learners of the ``train`` extra (SB3 recipes) by name: a grid's learners unless it names others."""
+
+EXTRA_LEARNERS: dict[str, Learner] = {
+    learner.name: learner
+    for learner in (
+        Learner(
+            name="rllib_residual_ppo",
+            module="train.rllib",
+            flags=_RLLIB_RESIDUAL,
+            policy="rllib",
+            description="PPO over NSB on RLlib (its new API stack): a bounded correction added to NSB's command, one shared module",
+            extra="rllib",
+        ),
+    )
+}
+"""The learners whose recipes need another extra (``Learner.extra``) by name; a grid holds them when it names them."""
 
 SCRIPTED = ("nsb", "motor_schema", "random")
 """The scripted references scored beside the learners (``usv-formation evaluate`` policy names)."""
@@ -86,7 +111,8 @@ SCRIPTED = ("nsb", "motor_schema", "random")
 
 def get_learner(name: str) -> Learner:
     """The learner ``name``; ValueError listing the known ones otherwise."""
+    known = {**LEARNERS, **EXTRA_LEARNERS}
     try:
-        return LEARNERS[name]
+        return known[name]
     except KeyError:
-        raise ValueError(f"unknown learner {name!r}; known: {', '.join(LEARNERS)}") from None
+        raise ValueError(f"unknown learner {name!r}; known: {', '.join(known)}") from None

@@ -80,6 +80,18 @@ def test_cell_states_follow_the_files_a_recipe_leaves(tmp_path):
     assert cell_state(tmp_path) == "evaluated"
 
 
+def test_cell_states_follow_the_files_the_rllib_recipe_leaves(tmp_path):
+    (tmp_path / "checkpoints" / "iter_000003").mkdir(parents=True)
+    assert cell_state(tmp_path) == "new", "an RLlib checkpoint without its progress.json cannot resume"
+    (tmp_path / "checkpoints" / "iter_000003" / "progress.json").write_text("{}")
+    assert cell_state(tmp_path) == "interrupted"
+    (tmp_path / "final").mkdir()
+    (tmp_path / "throughput.json").write_text("{}")
+    assert cell_state(tmp_path) == "interrupted", "a final/ without the shared module is not a finished checkpoint"
+    (tmp_path / "final" / "learner_group" / "learner" / "rl_module" / "shared").mkdir(parents=True)
+    assert cell_state(tmp_path) == "trained"
+
+
 def _episodes(returns, collisions=0.0):
     return [
         {
