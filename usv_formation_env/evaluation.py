@@ -48,10 +48,10 @@ the policy's batch act ``act_batch(env, observations (B, n, D)) -> actions (B, n
 episode b draws from the stream of seed b, as in the one-at-a-time path). Episode b
 starts as ``reset(seed=seeds[b])`` starts and is summarised up to its own end by the same
 :func:`~usv_formation_env.episodes.summarize_episode`, so the metrics, their names and
-the per-episode summaries are those of the one-at-a-time path: equal for the scripted
-policies to the rounding of the core's batched arithmetic, and for the learned ones to
-torch's float32 rounding of one forward pass over B * n rows instead of n
-(docs/evaluation.md gives the measured differences). A policy without ``act_batch``, or
+the per-episode summaries are those of the one-at-a-time path, bit for bit: the core's
+arithmetic is per row, and a learned model runs one forward pass per episode (over B * n
+rows at once torch's float32 products round differently, and a mission amplifies that;
+docs/evaluation.md gives the measured difference). A policy without ``act_batch``, or
 with ``reset`` and no ``reset_batch``, runs one episode after the other even then
 (``EvaluationResult.batched`` records which path each policy took); videos need that path.
 
