@@ -1,12 +1,19 @@
-"""Configuration: frozen dataclasses whose errors name the bad field; dict loading rejects unknown keys."""
+"""Configuration: frozen dataclasses whose errors name the bad field; dict loading rejects unknown keys.
+
+The bounds: extreme but finite values are ConfigErrors naming the field, and the stability bounds are where the
+simulation really diverges (the sampled controller loops against the controller and the RK4 integrator themselves).
+"""
 
 from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 from usv_formation_env.config import (
+    MAX_LENGTH,
+    MAX_SUBSTEPS,
     ConfigError,
     ControllerConfig,
     FleetConfig,
@@ -21,8 +28,12 @@ from usv_formation_env.config import (
     config_from_dict,
     config_to_dict,
     obstacle_from_dict,
+    sampled_loop_radii,
 )
+from usv_formation_env.control import initial_controller_state, maneuvering_control
+from usv_formation_env.dynamics import VesselModel, rk4_step
 from usv_formation_env.scenarios import SCENARIOS, make_config
+from usv_formation_env.simulation import FleetSimulation
 
 PAPER_M = ((25.8, 0.0, 0.0), (0.0, 33.8, 1.01), (0.0, 1.01, 2.76))
 
@@ -239,3 +250,124 @@ def test_world_sampler_round_trips_through_plain_data() -> None:
         data = config_to_dict(config)
         assert (data["world_sampler"] is None) == (config.world_sampler is None)
         assert config_from_dict(data) == config
+
+
+# --------------------------------------------------------------------------- bounds
+def _fleet(**parts) -> FleetConfig:
+    return FleetConfig(**parts)
+
+
+EXTREMES = [
+    (lambda: _fleet(controller=ControllerConfig(k_p1=1e300)), "controller.k_p1"),
+    (lambda: _fleet(controller=ControllerConfig(k_p3=1e300)), "controller.k_p3"),
+    (lambda: _fleet(controller=ControllerConfig(k_d3=1e300)), "controller.k_d3"),
+    (lambda: _fleet(guidance=GuidanceConfig(lambda_b=1e300)), "guidance.lambda_b"),
+    (lambda: _fleet(guidance=GuidanceConfig(lambda_f=20.0)), "guidance.lambda_f"),
+    (lambda: _fleet(guidance=GuidanceConfig(lambda_o=1e300)), "guidance.lambda_o"),
+    (
+        lambda: _fleet(simulation=SimulationConfig(dt=1e300, control_dt=1e300, guidance_dt=1e300, duration=1e301)),
+        "controller.k_p1",
+    ),
+    (lambda: SimulationConfig(guidance_dt=1e300), "SimulationConfig.control_dt"),
+    (lambda: SimulationConfig(dt=1e-300), "SimulationConfig.dt"),
+    (lambda: SimulationConfig(dt=5e-324), "SimulationConfig.dt"),
+    (lambda: SimulationConfig(control_dt=1e-300, dt=1e-300), "SimulationConfig.control_dt"),
+    (lambda: SimulationConfig(duration=1e300), "SimulationConfig.duration"),
+    (lambda: SimulationConfig(duration=1e300, dt=1e-10, control_dt=1e-10, guidance_dt=1e-10), "SimulationConfig.duration"),
+    (lambda: SimulationConfig(duration=1e-300), "SimulationConfig.duration"),
+    (lambda: FormationConfig(size=1e300), "FormationConfig.size"),
+    (lambda: PathConfig(goal=(1e300, 0.0)), "PathConfig.goal"),
+    (lambda: VesselConfig(hull_radius=2 * MAX_LENGTH), "VesselConfig.hull_radius"),
+    (lambda: GuidanceConfig(safe_distance=1e300), "GuidanceConfig.safe_distance"),
+]
+
+
+@pytest.mark.parametrize(("build", "field"), EXTREMES)
+def test_extreme_finite_values_are_config_errors_naming_the_field(build, field) -> None:
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+        build()
+
+
+def test_the_substep_bound_is_inclusive() -> None:
+    SimulationConfig(dt=0.5 / MAX_SUBSTEPS, control_dt=0.5, guidance_dt=0.5)
+    with pytest.raises(ConfigError, match=r"SimulationConfig\.dt"):
+        SimulationConfig(dt=0.5 / (MAX_SUBSTEPS + 1), control_dt=0.5, guidance_dt=0.5)
+
+
+def test_every_scenario_is_well_inside_the_bounds() -> None:
+    for name in SCENARIOS:
+        config = make_config(name)
+        sim = config.simulation
+        radii = sampled_loop_radii(
+            config.vessel.mass_matrix,
+            config.vessel.damping_matrix,
+            (config.controller.k_p1, config.controller.k_p3, config.controller.k_d3),
+            sim.dt,
+            sim.physics_steps_per_control,
+        )
+        assert max(radii) < 1.0, name
+        assert max(config.guidance.lambda_b, config.guidance.lambda_f, config.guidance.lambda_o) * sim.guidance_dt < 1.0
+
+
+def _critical(gain: str, control_dt: float) -> float:
+    """The gain at which its loop's radius crosses 1, by bisection (the others at their defaults)."""
+    base = ControllerConfig()
+    vessel = VesselConfig()
+    index = {"k_p1": 0, "k_d3": 2}[gain]
+    low, high = 1.0, 1e7
+    for _ in range(80):
+        mid = np.sqrt(low * high)
+        gains = [base.k_p1, 0.0, base.k_d3]
+        gains[index] = mid
+        radius = sampled_loop_radii(vessel.mass_matrix, vessel.damping_matrix, tuple(gains), control_dt, 1)
+        loop = radius[0] if gain == "k_p1" else radius[2]
+        low, high = (mid, high) if loop < 1.0 else (low, mid)
+    return low
+
+
+def _rest_perturbation_growth(controller: ControllerConfig, control_dt: float, start: np.ndarray, steps: int = 400) -> float:
+    """|nu| after ``steps`` control steps over |nu| at the start: the real controller and RK4, one vessel from rest."""
+    model = VesselModel.from_config(VesselConfig())
+    eta = np.zeros((1, 1, 3))
+    nu = start.reshape(1, 1, 3).copy()
+    state = initial_controller_state(eta)
+    command = np.zeros((1, 1, 2))
+    current = np.zeros((1, 2))
+    for _ in range(steps):
+        tau, state = maneuvering_control(controller, eta, nu, command, state, control_dt)
+        eta, nu = rk4_step(model, eta, nu, tau, current, control_dt)
+    return float(np.linalg.norm(nu) / np.linalg.norm(start))
+
+
+@pytest.mark.parametrize("control_dt", [0.01, 0.1])
+def test_the_surge_bound_is_where_the_real_loop_diverges(control_dt) -> None:
+    critical = _critical("k_p1", control_dt)
+    start = np.array([1e-4, 0.0, 0.0])  # below the course threshold: the heading loop is quiet
+    assert _rest_perturbation_growth(ControllerConfig(k_p1=0.97 * critical), control_dt, start) < 1.0
+    assert _rest_perturbation_growth(ControllerConfig(k_p1=1.03 * critical), control_dt, start) > 1e3
+    steps = SimulationConfig(dt=control_dt, control_dt=control_dt, guidance_dt=control_dt)
+    FleetConfig(controller=ControllerConfig(k_p1=0.97 * critical), simulation=steps)
+    with pytest.raises(ConfigError, match=r"controller\.k_p1"):
+        FleetConfig(controller=ControllerConfig(k_p1=1.03 * critical), simulation=steps)
+
+
+def test_the_yaw_rate_bound_is_where_the_real_loop_diverges() -> None:
+    control_dt = 0.1
+    critical = _critical("k_d3", control_dt)
+    start = np.array([0.0, 0.0, 1e-5])
+    quiet = {"k_p3": 1e-9, "k_i3": 0.0}
+    assert _rest_perturbation_growth(ControllerConfig(k_d3=0.97 * critical, **quiet), control_dt, start) < 1.0
+    assert _rest_perturbation_growth(ControllerConfig(k_d3=1.03 * critical, **quiet), control_dt, start) > 1e3
+    steps = SimulationConfig(dt=control_dt, control_dt=control_dt, guidance_dt=control_dt)
+    with pytest.raises(ConfigError, match=r"controller\.k_d3"):
+        FleetConfig(controller=ControllerConfig(k_d3=1.03 * critical), simulation=steps)
+
+
+def test_a_limited_actuator_admits_any_gain_and_stays_finite() -> None:
+    controller = ControllerConfig(k_p1=1e12, k_p3=1e12, k_d3=1e12, max_surge_force=100.0, max_yaw_moment=20.0)
+    config = dataclasses.replace(make_config("paper2006"), controller=controller)
+    sim = FleetSimulation(config)
+    state = sim.reset(0)
+    for _ in range(30):
+        state, _ = sim.step(state, sim.guidance(state).velocity)
+    assert np.all(np.isfinite(state.eta)) and np.all(np.isfinite(state.nu))

@@ -14,6 +14,7 @@ and the docstring says so.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -23,6 +24,9 @@ from typing import Any, Literal
 import numpy as np
 
 __all__ = [
+    "MAX_GUIDANCE_STEPS",
+    "MAX_LENGTH",
+    "MAX_SUBSTEPS",
     "ConfigError",
     "ControllerConfig",
     "EnvConfig",
@@ -46,6 +50,7 @@ __all__ = [
     "json_safe",
     "obstacle_from_dict",
     "paper_controller",
+    "sampled_loop_radii",
     "world_sampler_type",
 ]
 
@@ -84,23 +89,41 @@ def _non_negative(owner: str, name: str, value: Any) -> None:
         _fail(owner, name, value, "must be >= 0")
 
 
+MAX_LENGTH = 1.0e6
+"""Bound on every position coordinate and length of a config, m (1000 km).
+
+The NED frame is a local flat-Earth frame (Fossen 2011, sec. 2.1): a mission of a
+fleet of surface vessels spans kilometres, and beyond this bound it is no longer one.
+It also keeps squared distances and their sums far from float64 overflow."""
+
+
+def _length(owner: str, name: str, value: Any, positive: bool) -> None:
+    """A length in m: finite, > 0 (``positive``) or >= 0, at most :data:`MAX_LENGTH`."""
+    (_positive if positive else _non_negative)(owner, name, value)
+    if float(value) > MAX_LENGTH:
+        _fail(owner, name, value, f"must be at most {MAX_LENGTH:g} m (MAX_LENGTH)")
+
+
 def _choice(owner: str, name: str, value: Any, allowed: Sequence[str]) -> None:
     if value not in allowed:
         _fail(owner, name, value, f"must be one of {list(allowed)}")
 
 
-def _vec2(owner: str, name: str, value: Any) -> Vec2:
+def _vec2(owner: str, name: str, value: Any, bound: float) -> Vec2:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         _fail(owner, name, value, "expected a pair of real numbers (north, east)")
     if arr.shape != (2,) or not np.all(np.isfinite(arr)):
         _fail(owner, name, value, "expected a pair of finite numbers (north, east)")
+    if np.any(np.abs(arr) > bound):
+        _fail(owner, name, value, f"each component must be at most {bound:g} in magnitude")
     return (float(arr[0]), float(arr[1]))
 
 
-def _set_vec2(obj: Any, name: str) -> None:
-    object.__setattr__(obj, name, _vec2(type(obj).__name__, name, getattr(obj, name)))
+def _set_vec2(obj: Any, name: str, bound: float = MAX_LENGTH) -> None:
+    """Validate ``obj.name`` as a pair; a position (m) unless ``bound`` says otherwise."""
+    object.__setattr__(obj, name, _vec2(type(obj).__name__, name, getattr(obj, name), bound))
 
 
 def _mat3(owner: str, name: str, value: Any) -> np.ndarray:
@@ -146,7 +169,7 @@ class VesselConfig:
             _fail(owner, "damping_matrix", self.damping_matrix, "its symmetric part must be positive definite")
         object.__setattr__(self, "mass_matrix", tuple(tuple(float(x) for x in row) for row in m))
         object.__setattr__(self, "damping_matrix", tuple(tuple(float(x) for x in row) for row in d))
-        _positive(owner, "hull_radius", self.hull_radius)
+        _length(owner, "hull_radius", self.hull_radius, positive=True)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -292,7 +315,8 @@ class GuidanceConfig:
         if self.max_speed is not None:
             _positive(owner, "max_speed", self.max_speed)
             object.__setattr__(self, "max_speed", float(self.max_speed))
-        for name in ("safe_distance", "lambda_b", "lambda_f", "lambda_o", "vessel_priority_factor"):
+        _length(owner, "safe_distance", self.safe_distance, positive=True)
+        for name in ("lambda_b", "lambda_f", "lambda_o", "vessel_priority_factor"):
             _positive(owner, name, getattr(self, name))
         _non_negative(owner, "reassign_period", self.reassign_period)
         hyst = _finite(owner, "reassign_hysteresis", self.reassign_hysteresis)
@@ -326,7 +350,7 @@ class FormationConfig:
 
     def __post_init__(self) -> None:
         _choice("FormationConfig", "shape", self.shape, FORMATION_SHAPES)
-        _positive("FormationConfig", "size", self.size)
+        _length("FormationConfig", "size", self.size, positive=True)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -388,7 +412,7 @@ def _set_vertices(obj: Any, minimum: int) -> tuple[Vec2, ...]:
         raw = list(obj.vertices_ne)
     except TypeError:
         _fail(owner, "vertices_ne", obj.vertices_ne, "expected a sequence of (north, east) pairs")
-    verts = tuple(_vec2(owner, f"vertices_ne[{k}]", v) for k, v in enumerate(raw))
+    verts = tuple(_vec2(owner, f"vertices_ne[{k}]", v, MAX_LENGTH) for k, v in enumerate(raw))
     if len(verts) < minimum:
         _fail(owner, "vertices_ne", obj.vertices_ne, f"needs at least {minimum} vertices")
     object.__setattr__(obj, "vertices_ne", verts)
@@ -435,12 +459,22 @@ OBSTACLE_TYPES: dict[str, type] = {
 }
 
 
+MAX_SUBSTEPS = 10_000
+"""At most this many physics steps per control step and control steps per guidance step (``SimulationConfig``)."""
+MAX_GUIDANCE_STEPS = 100_000_000
+"""At most this many guidance steps per mission (``SimulationConfig.duration / guidance_dt``: 116 days at 0.1 s)."""
+
+
 @dataclass(frozen=True, kw_only=True)
 class SimulationConfig:
     """Time steps and mission length.
 
     The three rates are nested: the guidance (decision) step is a whole number of
-    maneuvering-control steps, each a whole number of physics steps.
+    maneuvering-control steps, each a whole number of physics steps, at most
+    :data:`MAX_SUBSTEPS` of them, and a mission is at most :data:`MAX_GUIDANCE_STEPS`
+    guidance steps (beyond, a step or a mission would not end in a run's lifetime). With
+    the vessel and the gains, the steps must also keep the sampled loops stable
+    (:class:`FleetConfig`).
 
     Attributes:
         dt: physics step of the fixed-step RK4 integrator, s. 0.01 s passes the
@@ -470,8 +504,22 @@ class SimulationConfig:
         _choice(owner, "backend", self.backend, ("auto", "numpy", "numba"))
         for outer, inner in (("control_dt", "dt"), ("guidance_dt", "control_dt")):
             ratio = getattr(self, outer) / getattr(self, inner)
+            if ratio > MAX_SUBSTEPS + 0.5:
+                _fail(
+                    owner,
+                    inner,
+                    getattr(self, inner),
+                    f"must be at least {outer} / {MAX_SUBSTEPS} (at most {MAX_SUBSTEPS} steps per {outer})",
+                )
             if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
                 _fail(owner, outer, getattr(self, outer), f"must be a whole multiple (>= 1) of {inner}={getattr(self, inner)}")
+        if not self.duration / self.guidance_dt <= MAX_GUIDANCE_STEPS or self.guidance_steps < 1:  # ratio first: it may be inf
+            _fail(
+                owner,
+                "duration",
+                self.duration,
+                f"must last 1 to {MAX_GUIDANCE_STEPS} guidance steps of guidance_dt={self.guidance_dt}",
+            )
 
     @property
     def physics_steps_per_control(self) -> int:
@@ -504,8 +552,8 @@ class InitialConfig:
     min_separation: float = 10.0
 
     def __post_init__(self) -> None:
-        _positive("InitialConfig", "spread", self.spread)
-        _non_negative("InitialConfig", "min_separation", self.min_separation)
+        _length("InitialConfig", "spread", self.spread, positive=True)
+        _length("InitialConfig", "min_separation", self.min_separation, positive=False)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -549,7 +597,7 @@ class FleetConfig:
         n = self.n_vessels
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 2:
             _fail("FleetConfig", "n_vessels", n, "must be an integer >= 2")
-        _set_vec2(self, "current")
+        _set_vec2(self, "current", math.inf)
         obstacles = tuple(self.obstacles)
         for k, obs in enumerate(obstacles):
             if not isinstance(obs, tuple(OBSTACLE_TYPES.values())):
@@ -576,6 +624,99 @@ class FleetConfig:
             index = getattr(self.faults, name)
             if index is not None and index != "random" and index >= n:
                 _fail("FleetConfig", f"faults.{name}", index, f"must be a vessel index in [0, n_vessels={n})")
+        _check_sampled_loops(self)
+
+
+def _rk4_hold(a: np.ndarray, b: np.ndarray, h: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """``steps`` classical RK4 steps of h (s) of x_dot = A x + B tau, tau held: (Phi, Gamma) of x -> Phi x + Gamma tau.
+
+    On a linear right-hand side one RK4 step is x + h Q (A x + B tau) with
+    Q = I + X/2 + X^2/6 + X^3/24, X = A h (its Phi = I + X + ... + X^4/24).
+    """
+    n, m = b.shape
+    x = a * h
+    q = np.eye(n) + x / 2.0 + x @ x / 6.0 + x @ x @ x / 24.0
+    one = np.eye(n + m)
+    one[:n, :n] += h * q @ a
+    one[:n, n:] = h * q @ b
+    total = np.linalg.matrix_power(one, steps)
+    return total[:n, :n], total[:n, n:]
+
+
+@functools.lru_cache(maxsize=1024)
+def sampled_loop_radii(
+    mass_matrix: Mat3, damping_matrix: Mat3, gains: tuple[float, float, float], dt: float, steps: int
+) -> tuple[float, float, float]:
+    """Spectral radii of the surge loop, of the sway-yaw loop and of its rate loop per control step, at rest.
+
+    The maneuvering controller (Sec. II-B) holds tau over a control step of ``steps``
+    RK4 steps of ``dt`` s; linearised at rest without current, the hull (eq. 8) is
+    M nu_dot = -D nu + [tau1, 0, tau3] (the Coriolis terms are of second order) and the
+    law's proportional and derivative terms give tau1 = -k_p1 u, tau3 = -k_p3 psi - k_d3 r
+    (the integrals are bounded by their limits and left out). The loop is stable in
+    continuous time for any positive gains; sampled, it diverges where a radius is >= 1
+    (gains too high for the control step, or a physics step beyond RK4's stability);
+    inf where the map overflows. The rate loop is the sway-yaw loop's [v, r] part under
+    k_d3 alone (it tells which yaw gain is too high).
+
+    Args:
+        mass_matrix, damping_matrix: M and D (:class:`VesselConfig`).
+        gains: (k_p1, k_p3, k_d3).
+        dt: physics step, s; ``steps``: physics steps per control step.
+    """
+    k_p1, k_p3, k_d3 = gains
+    m_inv = np.linalg.inv(np.array(mass_matrix))
+    damping = np.array(damping_matrix)
+
+    def radius(loop: np.ndarray) -> float:
+        return float(np.max(np.abs(np.linalg.eigvals(loop)))) if np.all(np.isfinite(loop)) else math.inf
+
+    with np.errstate(all="ignore"):
+        phi, gamma = _rk4_hold(np.array([[-m_inv[0, 0] * damping[0, 0]]]), np.array([[m_inv[0, 0]]]), dt, steps)
+        surge = radius(phi - gamma * k_p1)
+        a = np.zeros((3, 3))  # [v, r, psi]
+        a[:2, :2] = -m_inv[1:, 1:] @ damping[1:, 1:]
+        a[2, 1] = 1.0
+        b = np.array([[m_inv[1, 2]], [m_inv[2, 2]], [0.0]])
+        phi, gamma = _rk4_hold(a, b, dt, steps)
+        yaw = radius(phi + gamma @ np.array([[0.0, -k_d3, -k_p3]]))
+        rate = radius((phi + gamma @ np.array([[0.0, -k_d3, 0.0]]))[:2, :2])
+    return surge, yaw, rate
+
+
+def _check_sampled_loops(config: FleetConfig) -> None:
+    """Reject gains and time steps whose sampled loops diverge (necessary conditions of stability).
+
+    - The maneuvering controller at ``control_dt`` (:func:`sampled_loop_radii`), for each
+      actuator without a limit (a limited one stays bounded whatever the gains).
+    - The guidance: for a vessel that followed its velocity command exactly, a task's
+      error e would step as e <- (1 - lambda guidance_dt) e under a command lambda e held
+      for a guidance step, which diverges for lambda guidance_dt >= 2 (the vessel's lag
+      only lowers the bound).
+    """
+    ctrl, sim, vessel = config.controller, config.simulation, config.vessel
+
+    gains = (ctrl.k_p1, ctrl.k_p3, ctrl.k_d3)
+    surge, yaw, rate = sampled_loop_radii(vessel.mass_matrix, vessel.damping_matrix, gains, sim.dt, sim.physics_steps_per_control)
+    steps = f"sampled at simulation.control_dt={sim.control_dt} s of dt={sim.dt} s steps"
+    if ctrl.max_surge_force is None and not surge < 1.0:
+        allowed = f"the surge loop {steps} diverges (radius {surge:.3g} per control step, must be < 1): lower k_p1 or the steps"
+        _fail("FleetConfig", "controller.k_p1", ctrl.k_p1, allowed + ", or set controller.max_surge_force")
+    if ctrl.max_yaw_moment is None and not yaw < 1.0:
+        name = "k_p3" if rate < 1.0 else "k_d3"
+        allowed = (
+            f"the yaw loop (k_p3={ctrl.k_p3}, k_d3={ctrl.k_d3}) {steps} diverges (radius {yaw:.3g} per control step, "
+            "must be < 1): lower the yaw gains or the steps, or set controller.max_yaw_moment"
+        )
+        _fail("FleetConfig", f"controller.{name}", getattr(ctrl, name), allowed)
+    for name in ("lambda_b", "lambda_f", "lambda_o"):
+        gain = getattr(config.guidance, name)
+        if gain * sim.guidance_dt >= 2.0:
+            allowed = (
+                f"must be below 2 / simulation.guidance_dt = {2.0 / sim.guidance_dt:g} 1/s: a larger gain overshoots "
+                "the task's error by more than the error itself in one guidance step"
+            )
+            _fail("FleetConfig", f"guidance.{name}", gain, allowed)
 
 
 _NESTED: dict[str, type] = {
