@@ -140,9 +140,9 @@ def cases() -> Iterator[tuple[str, str, str]]:
 
 
 def record_all(
-    progress: bool = True, max_steps: int | None = None, only: str = "", keys: set[str] | None = None
+    progress: bool = True, max_steps: int | None = None, only: str = "", keys: set[str] | None = None, missions: bool = True
 ) -> dict[str, Any]:
-    """Run the cases whose key contains ``only`` (and is in ``keys``, if given), then ``run_mission``."""
+    """Run the cases whose key contains ``only`` (and is in ``keys``, if given), then ``run_mission`` (if ``missions``)."""
     results: dict[str, Any] = {"machine": machine_fingerprint(), "env": {}, "run_mission": {}}
     for scenario, mode, backend in cases():
         key = f"{scenario}/{mode}/{backend}"
@@ -151,7 +151,7 @@ def record_all(
         results["env"][key] = run_case(scenario, mode, backend, max_steps)
         if progress:
             print(f"{key}: {results['env'][key]['digest'][:16]}", flush=True)
-    if max_steps is not None:
+    if max_steps is not None or not missions:
         return results
     for backend in ("numpy", "numba"):
         if only not in f"paper2006/{backend}":
@@ -173,7 +173,11 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help=f"quick check: compare only the checkpoints of the first STEPS steps (a multiple of {CHECKPOINT_EVERY})",
     )
-    parser.add_argument("--only", default="", help="run only the cases whose key (scenario/mode/backend) contains this text")
+    parser.add_argument(
+        "--only",
+        default="",
+        help="run (or with --add-missing, add) only the cases whose key (scenario/mode/backend) contains this text",
+    )
     parser.add_argument(
         "--add-missing",
         action="store_true",
@@ -184,8 +188,8 @@ def main(argv: list[str] | None = None) -> int:
         stored = json.loads(args.record.read_text())
         if stored["machine"] != machine_fingerprint():
             parser.error(f"the record was written on {stored['machine']}: add cases on that machine, or --write anew")
-        missing = {f"{s}/{m}/{b}" for s, m, b in cases()} - set(stored["env"])
-        added = record_all(keys=missing)["env"] if missing else {}
+        missing = {f"{s}/{m}/{b}" for s, m, b in cases() if args.only in f"{s}/{m}/{b}"} - set(stored["env"])
+        added = record_all(keys=missing, missions=False)["env"] if missing else {}
         stored["env"].update(added)
         args.record.write_text(json.dumps(stored, indent=1) + "\n")
         print(f"added {len(added)} cases to {args.record}")

@@ -6,6 +6,7 @@ the survivors' NSB against NSB run on the survivors alone.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -199,6 +200,21 @@ def test_dropped_updates_hold_the_last_value() -> None:
     assert np.all(held | fresh)
     assert 0 < held[off_diagonal].sum() < off_diagonal.sum()
     assert np.all(fresh[np.eye(n, dtype=bool)])
+
+
+def test_a_fault_state_shares_its_generators_and_a_deep_copy_replays_its_step() -> None:
+    # FaultState's documented semantics: the arrays are a snapshot, the random streams are not.
+    sim = FleetSimulation(_config(position_noise=0.5, current_magnitude_std=2.0))
+    state = sim.reset(4)
+    command = sim.guidance(state).velocity
+    replay = copy.deepcopy(state)
+    stepped, _ = sim.step(state, command)
+    assert all(a is b for a, b in zip(stepped.faults.rngs, state.faults.rngs))
+    again, _ = sim.step(state, command)  # the same state, its generators advanced: fresh noise
+    assert not np.array_equal(again.faults.picture, stepped.faults.picture)
+    replayed, _ = sim.step(replay, command)
+    assert np.array_equal(replayed.faults.picture, stepped.faults.picture)
+    assert np.array_equal(replayed.faults.current_deviation, stepped.faults.current_deviation)
 
 
 def test_sensing_noise_has_the_configured_spread_on_positions_and_velocities_only() -> None:

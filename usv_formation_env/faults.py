@@ -105,6 +105,16 @@ class FaultState:
             (B, 0, n, 6) without degraded sensing.
         rngs: each episode's generator (:func:`episode_fault_rng`), advanced by the
             per-step draws.
+
+    The dataclass is frozen but ``rngs`` is not a value: it is the one mutable part of
+    the state. The per-step draws (:func:`step_faults`: the sensing noise and drops, the
+    current's white noise) advance the generators in place, and the states that
+    :func:`step_faults`, :func:`apply_events`, :func:`restart_faults` and
+    :func:`dataclasses.replace` return share them with the state they came from. A
+    ``FaultState`` is therefore a snapshot of its arrays but not of its random streams:
+    stepping the same state twice draws different noise, and an older state, stepped
+    again, does not replay its step. To replay, step a ``copy.deepcopy`` of the state
+    (it copies the generators).
     """
 
     alive: np.ndarray
