@@ -403,7 +403,8 @@ def _start_ray(args: Args) -> None:
     if args.address is not None:
         ray.init(address=args.address, log_to_driver=False)
         return
-    ray.init(num_cpus=max(args.num_env_runners, 1) + 1, include_dashboard=False, log_to_driver=False)
+    # address="local": a local instance of our own even where RAY_ADDRESS names another (a parent's cluster)
+    ray.init(address="local", num_cpus=max(args.num_env_runners, 1) + 1, include_dashboard=False, log_to_driver=False)
 
 
 def evaluate_module(module: Any, args: Args, seeds: Sequence[int], fields: Sequence[int] | None) -> list[dict[str, Any]]:
