@@ -649,6 +649,7 @@ def _score_loop(
         for i in range(n):
             # After a vessel loss the survivors are scored (team_reward): a lost hull's
             # clearance, effort and obstacle contacts do not count, its contacts with a survivor do.
+            # (The contact tests come first: rarely true, they spare the mask's loads.)
             here = alive[b, i]
             if here:
                 survivors += 1
@@ -658,13 +659,13 @@ def _score_loop(
             c = np.inf
             for j in range(n):
                 c = min(c, min_ves[b, i, j])
-                touch = j > i and (here or alive[b, j]) and _vessels_touch(min_ves[b, i, j], hull)
+                touch = j > i and _vessels_touch(min_ves[b, i, j], hull) and (here or alive[b, j])
                 vessel_contact[b, i, j] = touch
                 count += touch
                 onset += _onset(touch, prev_vessel[b, i, j])
             for o in range(num_obs):
                 c = min(c, min_obs[b, i, o])
-                touch = here and _obstacle_touch(min_obs[b, i, o], hull)
+                touch = _obstacle_touch(min_obs[b, i, o], hull) and here
                 obstacle_contact[b, i, o] = touch
                 count += touch
                 onset += _onset(touch, prev_obstacle[b, i, o])

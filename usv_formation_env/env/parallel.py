@@ -394,17 +394,22 @@ class UsvFormationEnv(ParallelEnv):
         action = self._validate_actions(actions)
         obs, reward, terminated, truncated, batch_infos = self.batch.step_checked(action)
         live = self.agents
-        lost = batch_infos["dead"][0] if "dead" in batch_infos else np.zeros(len(self.possible_agents), dtype=bool)
+        dead = batch_infos.get("dead")  # (1, n), only under a fault model: the vessels lost so far
+        lost = None if dead is None or not dead[0].any() else dead[0]
         info = _episode_info(batch_infos)
-        observations = {a: obs[0, self._agent_index[a]] for a in live}
         rewards = dict.fromkeys(live, float(reward[0]))
-        terminations = {a: bool(terminated[0] or lost[self._agent_index[a]]) for a in live}
         truncations = dict.fromkeys(live, bool(truncated[0]))
+        if lost is None:  # the whole fleet afloat: the common case, without per-agent lookups
+            observations = dict(zip(self.possible_agents, obs[0]))
+            terminations = dict.fromkeys(live, bool(terminated[0]))
+        else:
+            observations = {a: obs[0, self._agent_index[a]] for a in live}
+            terminations = {a: bool(terminated[0] or lost[self._agent_index[a]]) for a in live}
         terms, cost, metrics = info["reward_terms"], info["cost"], info["metrics"]
         infos = {a: {"reward_terms": dict(terms), "cost": cost, "metrics": dict(metrics)} for a in live}
         if terminated[0] or truncated[0]:
             self.agents = []
-        elif lost.any():  # a lost vessel's agent terminates alone; the others go on
+        elif lost is not None:  # a lost vessel's agent terminates alone; the others go on
             self.agents = [a for a in live if not lost[self._agent_index[a]]]
         if self.render_mode is not None:
             self._barycenter_trail.append(self.fleet_state.positions[0].mean(axis=0))
