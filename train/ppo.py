@@ -154,6 +154,11 @@ class RecipeArgs:
         "weight of the training-only per-vessel penalty on the distance to its own target, 1/m per step "
         "(train/shaping.py; not potential-based: a local reward for credit assignment)",
     )
+    vessel_clearance: float = option(
+        0.0,
+        "weight of the training-only per-vessel penalty on its own clearance shortfall below the safe distance, "
+        "reward per step at zero clearance (train/shaping.py VesselClearancePenalty; 0: none)",
+    )
     action_repeat: int = option(
         1,
         "training only: guidance steps each action is held for, rewards summed (train/shaping.py ActionRepeat); "
@@ -407,7 +412,7 @@ def wrap_training_env(
 
     The wrappers, innermost first: the staggered first episodes (``--stagger-starts``),
     VecMonitor (the logged returns are the team reward's), the training-only shaping and
-    per-vessel distance term, ``fleet_slots`` (if given: ``fleet_slots(venv, n_vessels)``
+    per-vessel distance and clearance terms, ``fleet_slots`` (if given: ``fleet_slots(venv, n_vessels)``
     regroups the vessel slots, e.g. one slot per fleet), the action repeat, VecNormalize,
     and outermost an :class:`EnvTimer` (the time spent stepping all of them,
     :mod:`train.env_timer`). ``normalization``: None (new statistics, if
@@ -429,6 +434,11 @@ def wrap_training_env(
         layout = raw.batch.observation_layout
         step_gamma = args.gamma ** (1.0 / args.action_repeat)  # the discount of one guidance step
         venv = SlotProgressShaping(venv, layout, args.shaping, step_gamma, distance_weight=args.vessel_distance)
+    if args.vessel_clearance > 0:
+        from train.shaping import VesselClearancePenalty
+
+        safe = raw.batch.config.guidance.safe_distance
+        venv = VesselClearancePenalty(venv, raw.batch.observation_layout, args.vessel_clearance, safe)
     if fleet_slots is not None:
         venv = fleet_slots(venv, raw.n_vessels)
     if args.action_repeat > 1:

@@ -23,6 +23,16 @@ where ``slot + barycenter_error`` (m) is the vector from the vessel to its own t
 Both are for training only: the monitor below the wrapper records the team return,
 and every evaluation scores the team reward alone. :class:`ActionRepeat` (training
 only too) holds each action for several guidance steps.
+
+:class:`VesselClearancePenalty` is the local counterpart of the team's clearance term:
+slot k pays ``weight * s(c_k)`` after each step, where c_k is the vessel's clearance (the
+distance to its nearest observed vessel or obstacle point, from its observation) and
+s(c) = min(max(d - c, 0), d) / d the shortfall below the safe distance d of the
+team's clearance term (:func:`usv_formation_env.metrics.clearance_shortfall`). The team
+term averages s over the fleet, so a vessel's own approach to a wall moves it by 1/n and
+is hidden among the others'; with the per-vessel distance term alone each vessel is paid
+to hold its rigid slot into the wall. Not potential-based: it changes the objective, in
+the direction of the team's clearance and collision terms.
 """
 
 from __future__ import annotations
@@ -31,9 +41,18 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
+from usv_formation_env.metrics import clearance_shortfall
 from usv_formation_env.observation import Layout
 
-__all__ = ["TARGET_FIELDS", "ActionRepeat", "SlotProgressShaping", "StaggeredStarts", "target_distance"]
+__all__ = [
+    "TARGET_FIELDS",
+    "ActionRepeat",
+    "SlotProgressShaping",
+    "StaggeredStarts",
+    "VesselClearancePenalty",
+    "nearest_clearance",
+    "target_distance",
+]
 
 TARGET_FIELDS = ("slot_x", "slot_y", "barycenter_error_x", "barycenter_error_y")
 """The observation fields of a vessel's target vector, in the order :func:`target_distance` reads them."""
@@ -79,6 +98,54 @@ class SlotProgressShaping(VecEnvWrapper):
         extra = -self.gamma * self.weight * reached - self._potential - self.distance_weight * reached
         self._potential = -self.weight * distance
         return observations, rewards + extra.astype(np.float32), dones, infos
+
+
+def nearest_clearance(observations: np.ndarray, layout: Layout) -> np.ndarray:
+    """Distance to the nearest observed vessel or obstacle point, m, (...), of observations (..., D); +inf if none.
+
+    The layout's first vessel and obstacle are the nearest ones (:data:`~usv_formation_env.observation.VESSEL_FIELDS`,
+    :data:`~usv_formation_env.observation.OBSTACLE_FIELDS`); a layout without either group, or an entry whose
+    ``present`` flag is 0, adds nothing.
+    """
+    clearance = np.full(observations.shape[:-1], np.inf)
+    for prefix in ("vessel0_", "obstacle0_"):
+        if prefix + "present" not in layout.names:
+            continue
+        x, y, present = (observations[..., layout.index(prefix + f)].astype(float) for f in ("x", "y", "present"))
+        clearance = np.minimum(clearance, np.where(present > 0.5, np.hypot(x, y), np.inf))
+    return clearance
+
+
+class VesselClearancePenalty(VecEnvWrapper):
+    """Subtracts ``weight * clearance_shortfall(c_k, safe_distance)`` from each slot's reward (module docstring).
+
+    Args:
+        venv: the vessel-slot VecEnv (raw observations, before any normalisation).
+        layout: its observation layout (``venv.batch.observation_layout``).
+        weight: penalty per step at a full shortfall (clearance 0), reward units (0 adds nothing).
+        safe_distance: d of the shortfall, m (the team clearance term's: ``config.guidance.safe_distance``).
+    """
+
+    def __init__(self, venv: VecEnv, layout: Layout, weight: float, safe_distance: float) -> None:
+        super().__init__(venv)
+        if not weight >= 0.0:
+            raise ValueError(f"clearance weight={weight!r} is invalid: must be >= 0 (reward per step at zero clearance)")
+        if not safe_distance > 0.0:
+            raise ValueError(f"safe_distance={safe_distance!r} is invalid: must be > 0 m")
+        if "vessel0_present" not in layout.names and "obstacle0_present" not in layout.names:
+            raise ValueError("the observation has no vessel or obstacle fields: a clearance penalty cannot be computed")
+        self.layout, self.weight, self.safe_distance = layout, float(weight), float(safe_distance)
+
+    def reset(self) -> VecEnvObs:
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        observations, rewards, dones, infos = self.venv.step_wait()
+        clearance = nearest_clearance(observations, self.layout)
+        for k in np.flatnonzero(dones):  # the clearance the step reached: of the terminal observation
+            clearance[k] = nearest_clearance(infos[k]["terminal_observation"], self.layout)
+        penalty = self.weight * clearance_shortfall(clearance, self.safe_distance)
+        return observations, rewards - penalty.astype(np.float32), dones, infos
 
 
 class ActionRepeat(VecEnvWrapper):
