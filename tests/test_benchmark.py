@@ -191,7 +191,12 @@ def test_a_baseline_tree_without_the_package_is_refused_before_any_run(tmp_path,
     assert "baseline_tree" in capsys.readouterr().err
 
 
-def test_the_command_reports_a_crash_in_the_baseline_tree_as_an_error(tmp_path, env_log, capsys):
+def test_the_command_reports_a_crash_in_the_baseline_tree_as_an_error(tmp_path, env_log, capsys, monkeypatch):
+    # This tree's side is a working fake checkout on the tiny plan: test_benchmark_command_quick (tests/test_batched_core.py)
+    # runs the real envs through the command, so that the real quick benchmark does not run twice.
+    tree = fake_tree(tmp_path, "tree_a")
+    monkeypatch.setattr(benchmark, "this_tree", lambda: tree)
+    monkeypatch.setattr(BenchmarkPlan, "quick", classmethod(lambda cls: dataclasses.replace(TINY, repeats=1)))
     broken = fake_tree(tmp_path, "broken", crash="parallel")
     assert main(["benchmark", "--quick", "--no-competitors", "--baseline-tree", str(broken)]) == 1
     err = capsys.readouterr().err
