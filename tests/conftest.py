@@ -11,6 +11,10 @@ Under pytest-xdist (``-n``, the README's test command) the controller first fill
 on-disk cache with the compiled loops (:func:`compile_kernels`), so that no worker and no
 subprocess compiles its own copy, and the workers run the checks marked ``slow`` first,
 handed out one at a time (see :func:`pytest_configure` and :func:`pytest_collection_modifyitems`).
+
+With ``--durations=N`` (the README's command gives 20), the summary also lists the N test files
+that took longest, their tests' seconds summed (:class:`FileDurations`): where a run's time goes
+beyond its slowest single tests.
 """
 
 from __future__ import annotations
@@ -100,31 +104,80 @@ def compile_kernels(cwd: Path) -> str:
 def pytest_configure(config: pytest.Config) -> None:
     """In the xdist controller: hand tests out one at a time, and compile the numba kernels before the workers start.
 
+    In the process that reports (the controller, or the only process), ``--durations`` also
+    registers :class:`FileDurations`.
+
     The README's command distributes with ``--dist loadgroup``: one test at a time, but the tests
-    that share a module-scoped fixture (see :func:`pytest_collection_modifyitems`) as one unit,
-    so that one worker computes the fixture once. Under plain ``-n`` (``--dist load``),
+    that share a session- or module-scoped fixture (see :func:`pytest_collection_modifyitems`) as
+    one unit, so that one worker computes the fixture once. Under plain ``-n`` (``--dist load``),
     ``--maxschedchunk=1`` unless given: xdist's load scheduling otherwise sends each worker a
     first block of a quarter of its share of the tests, which would hold every slow check that
     :func:`pytest_collection_modifyitems` puts first.
     """
-    if hasattr(config, "workerinput") or config.getoption("dist", "no") == "no":
-        return  # an xdist worker, or no xdist distribution
+    if hasattr(config, "workerinput"):
+        return  # an xdist worker
+    if config.getoption("durations", None) is not None:
+        config.pluginmanager.register(FileDurations(), "usv-file-durations")
+    if config.getoption("dist", "no") == "no":
+        return  # no xdist distribution
     if config.getoption("dist") == "load" and config.getoption("maxschedchunk") is None:
         config.option.maxschedchunk = 1
     if not config.getoption("collectonly") and importlib.util.find_spec("numba") is not None:
         config.stash[_WARM_UP_REPORT] = compile_kernels(config.invocation_params.dir)
 
 
+class FileDurations:
+    """The seconds of each test file (setup, call and teardown of its tests, summed), after ``--durations``' table.
+
+    Registered in the process that reports (the xdist controller, or the only process), so
+    that the sums hold every worker's tests. ``--durations=N`` lists the N longest files,
+    ``--durations=0`` all of them; the last line is the total over the files (worker-seconds:
+    compare it with the wall time times the number of workers to see the idle time).
+    """
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self.tests: dict[str, set[str]] = {}
+
+    def pytest_runtest_logreport(self, report: pytest.TestReport) -> None:
+        path = report.nodeid.split("::")[0]
+        self.seconds[path] = self.seconds.get(path, 0.0) + report.duration
+        self.tests.setdefault(path, set()).add(report.nodeid)
+
+    def pytest_terminal_summary(self, terminalreporter: Any, exitstatus: int, config: pytest.Config) -> None:
+        count = config.getoption("durations")
+        ranked = sorted(self.seconds, key=self.seconds.__getitem__, reverse=True)
+        shown = ranked[:count] if count else ranked
+        terminalreporter.write_sep("=", f"durations by test file ({'all' if not count else f'longest {len(shown)}'})")
+        for path in shown:
+            terminalreporter.write_line(f"{self.seconds[path]:8.1f} s {len(self.tests[path]):5d} tests  {path}")
+        total = sum(self.seconds.values())
+        tests = sum(len(nodeids) for nodeids in self.tests.values())
+        terminalreporter.write_line(f"{total:8.1f} s {tests:5d} tests  in {len(ranked)} files (setup + call + teardown)")
+
+
 def pytest_report_header(config: pytest.Config) -> str | None:
     return config.stash.get(_WARM_UP_REPORT, None)
 
 
-def _uses_a_module_fixture(item: pytest.Item) -> bool:
-    """Whether ``item`` requests a fixture of module scope (set up once per module and process)."""
+def _shared_fixture_group(item: pytest.Item) -> str | None:
+    """The ``xdist_group`` that ``item`` joins, so that a fixture it shares with other tests is computed on one worker.
+
+    The name of a session-scoped fixture of this suite that it requests (one computation, such as
+    a trained model, shared by the tests of several files), else its module's path if it requests
+    a module-scoped fixture (set up once per module and process), else None. Session-scoped
+    fixtures of plugins (``tmp_path_factory``) have an empty ``baseid`` and form no group.
+    """
     fixture_info = getattr(item, "_fixtureinfo", None)  # test functions have one, other items (doctests) may not
     if fixture_info is None:
-        return False
-    return any(defs and defs[-1].scope == "module" for defs in fixture_info.name2fixturedefs.values())
+        return None
+    fixtures = [defs[-1] for defs in fixture_info.name2fixturedefs.values() if defs]
+    shared = sorted(f.argname for f in fixtures if f.scope == "session" and f.baseid)
+    if shared:
+        return shared[0]
+    if any(f.scope == "module" for f in fixtures):
+        return item.nodeid.split("::")[0]
+    return None
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
@@ -133,13 +186,15 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     Every worker collects and sorts alike, so the controller sees one order; handed out one at a
     time from the front, the long checks start while the many short ones remain to fill the
     other worker, rather than one of them starting last and running alone at the end. The tests
-    of a module that request a module-scoped fixture (a trained model, a finished grid) form one
-    ``xdist_group`` (used by ``--dist loadgroup``), so that the fixture is computed once, not on
-    every worker that draws one of them.
+    that request a session- or module-scoped fixture of this suite (a trained model, a finished
+    grid) form one ``xdist_group`` per fixture (:func:`_shared_fixture_group`; used by
+    ``--dist loadgroup``), so that the fixture is computed once, not on every worker that draws
+    one of them.
     """
     if not hasattr(config, "workerinput"):
         return
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)
     for item in items:
-        if _uses_a_module_fixture(item):
-            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+        group = _shared_fixture_group(item)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))

@@ -57,7 +57,7 @@ def tiny_residual_run(tmp_path_factory) -> Path:
     return run_dir
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture
 def run_training():
     """:func:`train` as a fixture: ``run_training(run_dir, *extra_flags)``."""
     return train
