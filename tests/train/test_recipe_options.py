@@ -34,7 +34,7 @@ def test_a_wall_time_that_is_not_positive_is_refused_by_name(tmp_path, value):
     assert not (tmp_path / "r").exists(), "nothing is written for a refused command"
 
 
-def test_the_step_size_anneals_linearly_from_the_learning_rate_to_the_final_one(tmp_path, run_training):
+def test_the_step_size_anneals_linearly_from_the_learning_rate_to_the_final_one(tmp_path, run_training, tiny_residual_run):
     from stable_baselines3 import PPO
 
     run_dir = tmp_path / "run"
@@ -43,10 +43,11 @@ def test_the_step_size_anneals_linearly_from_the_learning_rate_to_the_final_one(
     assert (
         schedule(1.0) == pytest.approx(1e-3) and schedule(0.5) == pytest.approx(5.5e-4) and schedule(0.0) == pytest.approx(1e-4)
     )
-    constant = tmp_path / "constant"
-    run_training(constant, "--total-timesteps", "256", "--learning-rate", "1e-3")
-    schedule = PPO.load(str(constant / "final_model.zip"), device="cpu").lr_schedule
-    assert schedule(1.0) == schedule(0.0) == pytest.approx(1e-3), "without it the step size stays constant"
+    # a run without --final-learning-rate (the session's tiny residual run: no second training)
+    stored = json.loads((tiny_residual_run / "args.json").read_text())
+    assert stored["final_learning_rate"] is None
+    schedule = PPO.load(str(tiny_residual_run / "final_model.zip"), device="cpu").lr_schedule
+    assert schedule(1.0) == schedule(0.0) == pytest.approx(stored["learning_rate"]), "without it the step size stays constant"
 
 
 def test_a_final_learning_rate_that_is_not_positive_is_refused_by_name(tmp_path):

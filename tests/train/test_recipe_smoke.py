@@ -21,9 +21,11 @@ def test_help_lists_the_arguments():
 
 
 @pytest.mark.parametrize("mode", ["velocity", "residual"])
-def test_tiny_run_writes_a_loadable_run_directory(tmp_path, mode, run_training):
-    run_dir = tmp_path / mode
-    run_training(run_dir, "--action-mode", mode, "--total-timesteps", "512")
+def test_tiny_run_writes_a_loadable_run_directory(tmp_path, mode, run_training, tiny_residual_run):
+    run_dir = tiny_residual_run  # the residual run of this test, trained once per session (conftest.py)
+    if mode != "residual":
+        run_dir = tmp_path / mode
+        run_training(run_dir, "--action-mode", mode, "--total-timesteps", "512")
     for name in ("args.json", "final_model.zip", "final_vecnormalize.pkl", "evaluations.csv", "throughput.json"):
         assert (run_dir / name).is_file(), f"{name} missing from the run directory {sorted(p.name for p in run_dir.iterdir())}"
     assert json.loads((run_dir / "args.json").read_text())["action_mode"] == mode
