@@ -46,15 +46,21 @@ def _settings(run_dir: Path) -> list[str]:
     return list(json.loads((run_dir / "args.json").read_text())["set"])
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(LEARNERS))
-def test_every_learner_trains_resumes_and_is_scored_deterministically_by_evaluate(name, tmp_path, run_training, capsys):
+RETRAINED = ("sac", "ppo_centralized")
+"""The learners whose run is trained twice (:func:`test_a_retrained_run_reproduces_its_model_and_evaluations`); its second
+run then takes the checks of :func:`test_every_learner_trains_resumes_and_is_scored_deterministically_by_evaluate`."""
+
+FIRST_RUN = ("--total-timesteps", "256", "--checkpoint-freq", "256")
+"""The first run of every learner: 256 agent-steps, a checkpoint at the end of it."""
+
+
+def _resumes_and_is_scored_deterministically_by_evaluate(name: str, run_dir: Path, run_training, capsys) -> None:
+    """The checks after a learner's first run (:data:`FIRST_RUN`) into ``run_dir``: it resumes to 512 agent-steps from its
+    checkpoint, and evaluate (the CLI and the library) scores the resumed model deterministically."""
     learner = LEARNERS[name]
-    run_dir = tmp_path / name
-    common = ("--total-timesteps", "256", "--checkpoint-freq", "256", "--eval-freq", "0")
-    run_training(run_dir, *common, module=learner.module, flags=learner.flags)
     assert (run_dir / "checkpoints" / "ckpt_256_steps.zip").is_file(), sorted(p.name for p in (run_dir / "checkpoints").iterdir())
-    proc = run_training(run_dir, *common[:1], "512", *common[2:], "--resume", module=learner.module, flags=learner.flags)
+    resume = ("--total-timesteps", "512", "--checkpoint-freq", "256", "--eval-freq", "0", "--resume")
+    proc = run_training(run_dir, *resume, module=learner.module, flags=learner.flags)
     assert "resuming" in proc.stderr and "ckpt_256_steps" in proc.stderr
 
     throughput = json.loads((run_dir / "throughput.json").read_text())
@@ -63,7 +69,7 @@ def test_every_learner_trains_resumes_and_is_scored_deterministically_by_evaluat
     assert throughput["eval_seconds"] > 0
 
     spec = f"{learner.policy}:{run_dir}"
-    out = tmp_path / "evaluation.json"
+    out = run_dir.parent / "evaluation.json"
     args = ["evaluate", "--policy", spec, "--episodes", "1", "--seed", "900000", "--max-time", "3", "--json", str(out)]
     for setting in _settings(run_dir):
         args += ["--set", setting]
@@ -79,9 +85,21 @@ def test_every_learner_trains_resumes_and_is_scored_deterministically_by_evaluat
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["sac", "ppo_centralized"])
-def test_a_retrained_run_reproduces_its_model_and_evaluations(name, tmp_path, run_training):
-    """Same seed, same machine, one torch thread: the same weights and the same held-out evaluations, exactly."""
+@pytest.mark.parametrize("name", [name for name in sorted(LEARNERS) if name not in RETRAINED])
+def test_every_learner_trains_resumes_and_is_scored_deterministically_by_evaluate(name, tmp_path, run_training, capsys):
+    """The learners of :data:`RETRAINED` take these checks in the retrained test, on its second run."""
+    learner = LEARNERS[name]
+    run_dir = tmp_path / name
+    run_training(run_dir, *FIRST_RUN, "--eval-freq", "0", module=learner.module, flags=learner.flags)
+    _resumes_and_is_scored_deterministically_by_evaluate(name, run_dir, run_training, capsys)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", RETRAINED)
+def test_a_retrained_run_reproduces_its_model_and_evaluations(name, tmp_path, run_training, capsys):
+    """Same seed, same machine, one torch thread: the same weights and the same held-out evaluations, exactly.
+
+    The second run then resumes and is scored by evaluate as every learner's run is."""
     import csv
 
     import torch
@@ -89,7 +107,7 @@ def test_a_retrained_run_reproduces_its_model_and_evaluations(name, tmp_path, ru
     learner = LEARNERS[name]
     runs = [tmp_path / "first", tmp_path / "second"]
     for run_dir in runs:
-        run_training(run_dir, "--total-timesteps", "256", "--eval-freq", "128", module=learner.module, flags=learner.flags)
+        run_training(run_dir, *FIRST_RUN, "--eval-freq", "128", module=learner.module, flags=learner.flags)
     rows = []
     for run_dir in runs:
         with open(run_dir / "evaluations.csv", newline="") as f:
@@ -98,6 +116,7 @@ def test_a_retrained_run_reproduces_its_model_and_evaluations(name, tmp_path, ru
     weights = [_policy_weights(run_dir) for run_dir in runs]
     assert weights[0].keys() == weights[1].keys()
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+    _resumes_and_is_scored_deterministically_by_evaluate(name, runs[1], run_training, capsys)
 
 
 def _policy_weights(run_dir: Path) -> dict:
