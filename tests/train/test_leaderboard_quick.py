@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 
 import pytest
@@ -78,11 +79,11 @@ def test_a_cell_retrained_with_the_same_seed_reproduces_its_evaluation_exactly(q
 
 
 @pytest.mark.slow
-def test_a_cell_interrupted_in_training_resumes_from_its_last_checkpoint(tmp_path):
+def test_a_cell_interrupted_in_training_resumes_from_its_last_checkpoint(quick_grid, tmp_path):
     name = "open_water__residual_ppo__seed0"
     argv = ["--quick", "--out", str(tmp_path), "--cells", name]
-    assert leaderboard.main(argv) == 0
     directory = tmp_path / "cells" / name
+    shutil.copytree(quick_grid / "cells" / name, directory)  # the grid's cell, as `--cells` trains it alone
     for path in (directory / "final_model.zip", directory / "throughput.json", directory / leaderboard.CELL_FILE):
         path.unlink()
     for path in (directory / "checkpoints").glob("*512_steps*"):
