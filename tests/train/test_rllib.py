@@ -21,6 +21,7 @@ pytest.importorskip("ray.rllib", reason="the rllib extra is not installed")
 
 import usv_formation_env as usv
 from train.rllib import FleetMultiAgentEnv, FleetPPOModule, module_spec, parse
+from usv_formation_env import cli
 
 REPO = Path(__file__).resolve().parents[2]
 LOOPBACK = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
@@ -98,33 +99,34 @@ def _run(*args: str, timeout: float = 400) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.slow
-def test_a_tiny_run_checkpoints_resumes_and_evaluates_through_the_cli(tmp_path):
+def test_a_tiny_run_checkpoints_resumes_and_evaluates_through_the_cli(tmp_path, capsys):
     run_dir = tmp_path / "run"
     common = [
         "-m", "train.rllib", "--scenario", "open_water", "--max-time", "5", "--eval-max-time", "5",
         "--eval-scenarios", "open_water", "--eval-seeds", "100000-100001", "--eval-episodes", "2",
         "--train-batch-size", "400", "--minibatch-size", "200", "--num-epochs", "1", "--learning-rate", "0.01",
-        "--num-env-runners", "1", "--checkpoint-freq", "400", "--eval-freq", "0", "--throughput-seconds", "0",
+        "--checkpoint-freq", "400", "--eval-freq", "0", "--throughput-seconds", "0",
         "--run-dir", str(run_dir),
     ]  # fmt: skip
-    first = _run(*common, "--total-timesteps", "800")
+    first = _run(*common, "--num-env-runners", "1", "--total-timesteps", "800")
     assert "[iter 2] 800 agent-steps" in first.stderr and "collisions" in first.stderr
     assert sorted(p.name for p in (run_dir / "checkpoints").iterdir()) == ["iter_000001", "iter_000002"]
-    second = _run(*common, "--total-timesteps", "1200", "--resume")
+    # resumed with the driver sampling (--num-env-runners is a resume override): no env-runner actor to start again
+    second = _run(*common, "--num-env-runners", "0", "--total-timesteps", "1200", "--resume")
     assert "resuming" in second.stderr and "[iter 3] 1200 agent-steps" in second.stderr
     with open(run_dir / "evaluations.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert [int(r["timesteps"]) for r in rows] == [0, 800, 1200]
     assert float(rows[0]["mean_return"]) == pytest.approx(float(rows[0]["nsb_mean_return"]), abs=1e-9)
     assert float(rows[-1]["mean_return"]) != float(rows[-1]["nsb_mean_return"]), "training moved the policy off NSB"
-    assert json.loads((run_dir / "throughput.json").read_text())["num_timesteps"] == 1200
+    throughput = json.loads((run_dir / "throughput.json").read_text())
+    assert (throughput["num_timesteps"], throughput["num_env_runners"]) == (1200, 0)
     assert list((run_dir / "tb").glob("events.out.tfevents.*")), "no TensorBoard log"
 
     report = tmp_path / "evaluation.json"
-    _run(
-        "-m", "usv_formation_env.cli", "evaluate", "--policy", f"rllib:{run_dir}", "--scenario", "open_water",
-        "--episodes", "2", "--seed", "100000", "--max-time", "5", "--json", str(report),
-    )  # fmt: skip
+    evaluate = ["evaluate", "--policy", f"rllib:{run_dir}", "--scenario", "open_water", "--episodes", "2", "--seed", "100000"]
+    # the CLI in this process (as tests/train/test_learners.py): loading a checkpoint starts no Ray
+    assert cli.main([*evaluate, "--max-time", "5", "--json", str(report)]) == 0, capsys.readouterr().err[-3000:]
     scored = json.loads(report.read_text())["policies"][f"rllib:{run_dir}"]
     # the reloaded checkpoint, through the PettingZoo env, is the policy the run evaluated last on the same seeds
     assert scored["return"]["mean"] == pytest.approx(float(rows[-1]["mean_return"]), rel=1e-6)
