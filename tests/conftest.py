@@ -7,10 +7,11 @@ parametrise it indirectly::
 
     @pytest.mark.parametrize("backend", ["numba", pytest.param("numpy", marks=pytest.mark.slow)], indirect=True)
 
-Under pytest-xdist (``-n``, the README's test command) the controller first fills numba's
-on-disk cache with the compiled loops (:func:`compile_kernels`), so that no worker and no
-subprocess compiles its own copy, and the workers run the checks marked ``slow`` first,
-handed out one at a time (see :func:`pytest_configure` and :func:`pytest_collection_modifyitems`).
+Under pytest-xdist (``-n``, the README's test command) the controller fills numba's on-disk
+cache with the compiled loops while the workers start and collect (:class:`KernelWarmUp`), and
+hands out the first test once it is full, so that no worker and no subprocess compiles its own
+copy; the workers run the checks marked ``slow`` first, handed out one at a time (see
+:func:`pytest_configure` and :func:`pytest_collection_modifyitems`).
 
 With ``--durations=N`` (the README's command gives 20), the summary also lists the N test files
 that took longest, their tests' seconds summed (:class:`FileDurations`): where a run's time goes
@@ -23,7 +24,6 @@ import importlib.util
 import subprocess
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -42,8 +42,6 @@ env.step(np.zeros((batch, env.n_vessels, 2), np.float32))
 """
 """One step of a batched env in residual mode: it runs every compiled loop (NSB, advance, observation, score)
 of the serial kind (batch 1, as the PettingZoo env) or the parallel kind (batch PARALLEL_MIN_BATCH)."""
-
-_WARM_UP_REPORT = pytest.StashKey[str]()
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -70,39 +68,67 @@ def _backend_config_fixture(backend: str) -> dict[str, Any]:
     return {"simulation": {"backend": backend}}
 
 
-def compile_kernels(cwd: Path) -> str:
-    """Fill numba's on-disk cache with the serial and the parallel compiled loops, in two processes at once.
+class KernelWarmUp:
+    """Fills numba's on-disk cache with the serial and the parallel compiled loops, in two processes, as the workers start.
 
     A process that finds the cache empty compiles each of the eight loops it calls (about half a
     minute of CPU each); two xdist workers started on an empty cache (a clean clone) would both
     compile all of them, and so would every training or CLI subprocess a test starts meanwhile.
     Compiled here first, they are loaded from the cache (under a second) by every later process.
-    A failure is reported, not raised: the tests that call the loops then fail with the error.
 
-    Returns the line that :func:`pytest_report_header` prints (wall seconds taken, or the failure).
+    The two processes start in the controller's :func:`pytest_configure`; the workers start and
+    collect the tests meanwhile (importing torch, Ray and the rest, on the core the serial loops
+    leave free once compiled), and the controller waits for the processes when the first worker
+    has collected (``pytest_xdist_node_collection_finished``), before it hands out any test. A
+    failure is reported, not raised: the tests that call the loops then fail with the error.
     """
-    start = time.perf_counter()
-    kinds = ("serial", "parallel")
-    runs = [
-        subprocess.Popen(
-            [sys.executable, "-c", _KERNEL_WARM_UP, kind], cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
-        )
-        for kind in kinds
-    ]
-    failures = []
-    for kind, run in zip(kinds, runs):
-        err = run.communicate()[1].strip().splitlines()
-        if run.returncode:
-            failures.append(f"the {kind} loops: exit {run.returncode}: {err[-1] if err else 'no output'}")
-    if failures:
-        return f"numba kernels: compiling them before the workers started failed ({'; '.join(failures)})"
-    return (
-        f"numba kernels: compiled (or loaded from the cache) before the workers started, in {time.perf_counter() - start:.0f} s"
-    )
+
+    KINDS = ("serial", "parallel")
+
+    def __init__(self, config: pytest.Config) -> None:
+        self.config = config
+        self.start = time.perf_counter()
+        self.runs = [
+            subprocess.Popen(
+                [sys.executable, "-c", _KERNEL_WARM_UP, kind],
+                cwd=config.invocation_params.dir,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            for kind in self.KINDS
+        ]
+        self.report: str | None = None
+
+    def wait(self) -> str:
+        """Wait for both processes (once); the line that reports them: wall seconds since they started, or the failure."""
+        if self.report is None:
+            failures = []
+            for kind, run in zip(self.KINDS, self.runs):
+                err = run.communicate()[1].strip().splitlines()
+                if run.returncode:
+                    failures.append(f"the {kind} loops: exit {run.returncode}: {err[-1] if err else 'no output'}")
+            self.report = (
+                f"numba kernels: compiling them while the workers started failed ({'; '.join(failures)})"
+                if failures
+                else f"numba kernels: compiled (or loaded from the cache) while the workers started and collected, "
+                f"{time.perf_counter() - self.start:.0f} s before the first test"
+            )
+        return self.report
+
+    def pytest_xdist_node_collection_finished(self, node: Any, ids: list[str]) -> None:
+        if self.report is None:
+            self.wait()
+            reporter = self.config.pluginmanager.get_plugin("terminalreporter")
+            if reporter is not None:
+                reporter.write_line(self.report)
+
+    def pytest_unconfigure(self, config: pytest.Config) -> None:
+        self.wait()  # no worker collected (an error): leave no compiling process behind
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    """In the xdist controller: hand tests out one at a time, and compile the numba kernels before the workers start.
+    """In the xdist controller: hand tests out one at a time, and compile the numba kernels as the workers start.
 
     In the process that reports (the controller, or the only process), ``--durations`` also
     registers :class:`FileDurations`.
@@ -123,7 +149,7 @@ def pytest_configure(config: pytest.Config) -> None:
     if config.getoption("dist") == "load" and config.getoption("maxschedchunk") is None:
         config.option.maxschedchunk = 1
     if not config.getoption("collectonly") and importlib.util.find_spec("numba") is not None:
-        config.stash[_WARM_UP_REPORT] = compile_kernels(config.invocation_params.dir)
+        config.pluginmanager.register(KernelWarmUp(config), "usv-kernel-warm-up")
 
 
 class FileDurations:
@@ -153,11 +179,9 @@ class FileDurations:
             terminalreporter.write_line(f"{self.seconds[path]:8.1f} s {len(self.tests[path]):5d} tests  {path}")
         total = sum(self.seconds.values())
         tests = sum(len(nodeids) for nodeids in self.tests.values())
-        terminalreporter.write_line(f"{total:8.1f} s {tests:5d} tests  in {len(ranked)} files (setup + call + teardown)")
-
-
-def pytest_report_header(config: pytest.Config) -> str | None:
-    return config.stash.get(_WARM_UP_REPORT, None)
+        terminalreporter.write_line(
+            f"{total:8.1f} s {tests:5d} tests  in {len(ranked)} file{'s' if len(ranked) != 1 else ''} (setup + call + teardown)"
+        )
 
 
 def _shared_fixture_group(item: pytest.Item) -> str | None:
