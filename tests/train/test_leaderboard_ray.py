@@ -75,7 +75,7 @@ def test_a_two_trial_grid_on_a_two_node_cluster_retries_a_failed_trial_and_merge
             if pid is not None:
                 os.kill(pid, signal.SIGKILL)
                 killed = pid
-            time.sleep(0.05)
+            time.sleep(0.25)  # a look reads every process's command line (~5 ms of CPU): every 50 ms it took ~10% of a core
         output, _ = process.communicate(timeout=400)
     finally:
         if process.poll() is None:
