@@ -76,14 +76,20 @@ def test_compiled_versions_equal_the_numpy_ones():
     assert np.array_equal(out[2], vecmath.arctan2(y, x))
 
 
-def test_parallel_advance_loop_compiles_to_simd_without_libm_calls():
-    """A libm call (np.cos, np.hypot, ...) in the physics or control source would make it scalar again."""
+def test_the_advance_loop_compiles_to_simd_without_libm_calls():
+    """A libm call (np.cos, np.hypot, ...) in the physics or control source would make it scalar again.
+
+    Compiled serially, with the kernels' error model: the loop over a batch's episodes is the only
+    part that the parallel version (batches of ``PARALLEL_MIN_BATCH`` or more) compiles otherwise,
+    at about three times the CPU (a process compiling it serially took 17 s of CPU here, this test
+    compiling it in parallel 53 s in CI).
+    """
     pytest.importorskip("numba")
     import numba
 
     from usv_formation_env import kernels
 
-    loop = numba.njit(parallel=True)(kernels._advance_loop)  # uncached: cached code cannot be inspected
+    loop = numba.njit(error_model="numpy")(kernels._advance_loop)  # uncached: cached code cannot be inspected
     batch, n = 2, 8
     f, b = np.zeros, np.ones
     loop(
