@@ -64,6 +64,18 @@ def target_distance(observations: np.ndarray, layout: Layout) -> np.ndarray:
     return np.hypot(slot_x + error_x, slot_y + error_y)
 
 
+def _as_reached(values: np.ndarray, measure, layout: Layout, dones: np.ndarray, infos: list[dict]) -> np.ndarray:
+    """``values`` (per slot, of the new observations) with each ended episode's entry measured on its terminal observation.
+
+    A slot whose episode ended in the step reports the next episode's first observation; what its step
+    reached is ``measure(infos[k]["terminal_observation"], layout)``. Returns a copy.
+    """
+    reached = values.copy()
+    for k in np.flatnonzero(dones):
+        reached[k] = measure(infos[k]["terminal_observation"], layout)
+    return reached
+
+
 class SlotProgressShaping(VecEnvWrapper):
     """Adds ``gamma * Phi(o') - Phi(o)`` to each slot's reward (see the module docstring).
 
@@ -92,9 +104,7 @@ class SlotProgressShaping(VecEnvWrapper):
     def step_wait(self) -> VecEnvStepReturn:
         observations, rewards, dones, infos = self.venv.step_wait()
         distance = target_distance(observations, self.layout)
-        reached = distance.copy()  # the distance the step reached: of the terminal observation where an episode ended
-        for k in np.flatnonzero(dones):
-            reached[k] = target_distance(infos[k]["terminal_observation"], self.layout)
+        reached = _as_reached(distance, target_distance, self.layout, dones, infos)
         extra = -self.gamma * self.weight * reached - self._potential - self.distance_weight * reached
         self._potential = -self.weight * distance
         return observations, rewards + extra.astype(np.float32), dones, infos
@@ -142,8 +152,7 @@ class VesselClearancePenalty(VecEnvWrapper):
     def step_wait(self) -> VecEnvStepReturn:
         observations, rewards, dones, infos = self.venv.step_wait()
         clearance = nearest_clearance(observations, self.layout)
-        for k in np.flatnonzero(dones):  # the clearance the step reached: of the terminal observation
-            clearance[k] = nearest_clearance(infos[k]["terminal_observation"], self.layout)
+        clearance = _as_reached(clearance, nearest_clearance, self.layout, dones, infos)
         penalty = self.weight * clearance_shortfall(clearance, self.safe_distance)
         return observations, rewards - penalty.astype(np.float32), dones, infos
 
