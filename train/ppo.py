@@ -56,6 +56,7 @@ import argparse
 import csv
 import dataclasses
 import json
+import math
 import os
 import re
 import sys
@@ -291,6 +292,11 @@ def parse_args(
         parser.error(f"--final-learning-rate={args.final_learning_rate} is invalid: must be a positive step size")
     if getattr(args, "max_wall_time", None) is not None and not args.max_wall_time > 0:
         parser.error(f"--max-wall-time={args.max_wall_time} is invalid: must be a positive number of seconds")
+    for name in ("shaping", "vessel_distance", "vessel_clearance"):  # the training-only per-vessel terms' weights
+        value = getattr(args, name, None)
+        if value is not None and not 0 <= value < math.inf:
+            flag = "--" + name.replace("_", "-")
+            parser.error(f"{flag}={value} is invalid: must be a finite weight >= 0 (0 leaves the term out)")
     for name, by_mode in args_type.MODE_DEFAULTS.items():
         if getattr(args, name) in (None, ("auto",)):
             setattr(args, name, by_mode[args.action_mode])

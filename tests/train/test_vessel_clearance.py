@@ -77,3 +77,11 @@ def test_a_bad_weight_or_safe_distance_is_refused_by_name(weight, safe, match):
     raw = make_training_env(_recipe(), heldout=set())
     with pytest.raises(ValueError, match=match):
         VesselClearancePenalty(raw, raw.batch.observation_layout, weight=weight, safe_distance=safe)
+
+
+@pytest.mark.parametrize("flag", ["--vessel-clearance", "--vessel-distance", "--shaping"])
+@pytest.mark.parametrize("value", ["-1", "nan", "inf"])
+def test_a_negative_or_non_finite_training_weight_is_refused_by_name(flag, value, capsys):
+    with pytest.raises(SystemExit):
+        _recipe(flag, value)
+    assert f"{flag}={float(value)} is invalid: must be a finite weight >= 0" in capsys.readouterr().err
