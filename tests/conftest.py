@@ -50,6 +50,12 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         action="store_true",
         help="compare whole episodes with the golden record (tests/test_golden.py; ~15 min of CPU)",
     )
+    parser.addoption(
+        "--extended",
+        action="store_true",
+        help="also run the checks marked extended (the numpy backend on every scenario, the many-seed runs, "
+        "a second run of each training recipe; docs/architecture.md#tests)",
+    )
 
 
 @pytest.fixture(name="backend", params=BACKENDS)
@@ -205,7 +211,12 @@ def _shared_fixture_group(item: pytest.Item) -> str | None:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """In an xdist worker: the checks marked ``slow`` first, in their collected order, then the others.
+    """The checks marked ``extended`` skipped unless ``--extended``; in an xdist worker, the checks marked ``slow`` first.
+
+    ``extended`` marks a check that runs a path other checks cover on more backends, scenarios,
+    seeds or learners (the numpy backend of every scenario, where numba against numpy is checked
+    on its own; the 20-seed acceptance runs, where CI runs a few seeds): CI (the README's command)
+    leaves them out to stay well under 15 minutes, ``--extended`` runs the whole matrix.
 
     Every worker collects and sorts alike, so the controller sees one order; handed out one at a
     time from the front, the long checks start while the many short ones remain to fill the
@@ -215,6 +226,11 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     ``--dist loadgroup``), so that the fixture is computed once, not on every worker that draws
     one of them.
     """
+    if not config.getoption("extended"):
+        skip = pytest.mark.skip(reason="an extended check: runs with --extended (docs/architecture.md#tests)")
+        for item in items:
+            if item.get_closest_marker("extended") is not None:
+                item.add_marker(skip)
     if not hasattr(config, "workerinput"):
         return
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)

@@ -29,8 +29,10 @@ def _assert_all_pass(seeds, backend_config):
     return results
 
 
+@pytest.mark.parametrize("backend", ["numba", pytest.param("numpy", marks=pytest.mark.extended)], indirect=True)
 def test_paper2006_acceptance_on_unseen_seeds(backend_config):
-    # On numpy the three seeds cost ~30 s of CPU (one alone ~20 s: the step's Python overhead dominates).
+    # On numpy the three seeds cost ~30 s of CPU (one alone ~20 s: the step's Python overhead dominates): an
+    # extended check, as the numpy backend's steps are checked against the golden record on every scenario.
     for r in _assert_all_pass([501, 502, 503], backend_config):
         assert r["min_vessel_distance_m"] > 2.0
         assert r["final_barycenter_error_m"] == pytest.approx(0.79, rel=0.25)

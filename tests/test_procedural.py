@@ -210,11 +210,13 @@ def test_nsb_passes_the_acceptance_checks_on_one_seed(name, seed):
 
 
 @pytest.mark.slow
+@pytest.mark.extended
 @pytest.mark.parametrize(
     ("name", "max_collision_episodes"), [("random_obstacles", 0), ("narrow_channel", 3), ("random_current", 0)]
 )
 def test_nsb_is_collision_free_on_most_seeds(name, max_collision_episodes):
     # Measured on seeds 1000-1019 (README scenario table): NSB through the core, as `usv-formation check` runs it.
+    # Twenty worlds one at a time (~20 s of CPU per scenario): extended; CI runs one seed of each above.
     base, sampler = usv.make_config(name), world_sampler_for(name)
     results = [check_mission(run_mission(episode_config(sampler, base, s), seed=s))[0] for s in range(1000, 1020)]
     assert sum(r["collisions"] > 0 for r in results) <= max_collision_episodes

@@ -18,13 +18,17 @@ MODES = ("velocity", "residual", "thrust")
 pytestmark = pytest.mark.filterwarnings("ignore:ignoring unknown reset option")
 
 
-def _numpy_cases():
-    """(scenario, mode) pairs on the numpy backend: every scenario in velocity mode and paper2006 in every mode
-    quickly (~1.5 s of numpy per 100 steps), the other pairs as slow tests."""
-    for scenario in SCENARIOS:
-        for mode in MODES:
-            quick = mode == "velocity" or scenario == "paper2006"
-            yield pytest.param(scenario, mode, "numpy", marks=() if quick else pytest.mark.slow, id=f"{scenario}-{mode}-numpy")
+def _numpy_cases() -> list:
+    """(scenario, mode) pairs on the numpy backend (~1.5 s of numpy per 100 steps): paper2006 in every mode, the
+    other scenarios as extended checks. The adapter under test is the same for both backends, and the numpy
+    backend's steps on every scenario and mode are checked against the golden record (tests/test_golden.py)."""
+    return [
+        pytest.param(
+            scenario, mode, "numpy", marks=() if scenario == "paper2006" else pytest.mark.extended, id=f"{scenario}-{mode}-numpy"
+        )
+        for scenario in SCENARIOS
+        for mode in MODES
+    ]
 
 
 ALL_CASES = [
@@ -41,15 +45,30 @@ def test_parallel_api_whole_episodes(scenario, mode, backend_config):
     parallel_api_test(env, num_cycles=1000)
 
 
-@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize(
+    ("scenario", "backend"),
+    [
+        *((s, "numba") for s in SCENARIOS),
+        *(pytest.param(s, "numpy", marks=() if s == "paper2006" else pytest.mark.extended) for s in SCENARIOS),
+    ],
+    indirect=["backend"],
+)
 def test_parallel_api_real_config(scenario, backend_config):
     # The real config, unmodified but for the backend: the first 40 steps of each episode.
     parallel_api_test(parallel_env(scenario=scenario, config=backend_config), num_cycles=40)
 
 
-@pytest.mark.parametrize("mode", MODES)
-@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize(
+    ("scenario", "mode"),
+    [
+        pytest.param(s, m, marks=() if m == "velocity" or s == "paper2006" else pytest.mark.extended)
+        for s in SCENARIOS
+        for m in MODES
+    ],
+)
 def test_parallel_seed(scenario, mode):
+    # Every scenario in velocity mode and paper2006 in every mode; the other pairs are extended checks (the
+    # action decoding the mode changes holds no state that seeding could miss).
     # PettingZoo's seed test steps two envs to the end of the episode; a 20 s mission (200 steps,
     # past the first slot reassignments and into the obstacles' range) instead of the whole one.
     parallel_seed_test(lambda: parallel_env(scenario=scenario, action_mode=mode, max_time=20.0))
@@ -62,8 +81,12 @@ def test_parallel_seed_short_missions(scenario, mode, backend_config):
     parallel_seed_test(lambda: parallel_env(scenario=scenario, action_mode=mode, max_time=5.0, config=backend_config))
 
 
+RENDERED = ("paper2006", "random_obstacles", "funnel_faults")
+"""The scenarios render_test runs on by default: segments, polygons and points, and a fleet that loses a vessel."""
+
+
 @pytest.mark.filterwarnings("ignore:render_mode='human' needs an interactive")
-@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("scenario", [pytest.param(s, marks=() if s in RENDERED else pytest.mark.extended) for s in SCENARIOS])
 def test_render(scenario):
     render_test(lambda render_mode=None: aec_env(scenario=scenario, render_mode=render_mode))
 

@@ -35,8 +35,10 @@ def test_nsb_policy_paper2006_one_seed(record_episode):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", range(20))
+@pytest.mark.parametrize("seed", [s if s < 3 else pytest.param(s, marks=pytest.mark.extended) for s in range(20)])
 def test_nsb_policy_paper2006_twenty_seeds(record_episode, seed):
+    # Three seeds in CI, the twenty as extended checks: the core's NSB passes on the twenty (tests/test_acceptance.py)
+    # and the env step is the core step with the decoded command (tests/env/test_env_reward.py).
     _, _, mission, final_info = _nsb_episode(record_episode, seed)
     assert final_info["metrics"]["collisions"] == 0
     (result,) = check_mission(mission)

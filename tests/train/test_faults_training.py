@@ -7,7 +7,7 @@ import json
 import pytest
 
 
-@pytest.mark.parametrize("scenario", ["funnel_faults", "paper2006_vessel_loss"])
+@pytest.mark.parametrize("scenario", ["funnel_faults", pytest.param("paper2006_vessel_loss", marks=pytest.mark.extended)])
 def test_tiny_run_trains_through_a_vessel_loss(tmp_path, scenario, run_training):
     run_dir = tmp_path / scenario
     run_training(

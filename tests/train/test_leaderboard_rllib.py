@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import pytest
 
@@ -34,14 +35,20 @@ def test_the_rllib_recipe_accepts_the_cell_command(tmp_path):
     assert parsed.throughput_seconds == 0.0 and parsed.torch_threads == 1 and not parsed.progress_bar
 
 
-@pytest.mark.slow
-def test_an_rllib_cell_trains_is_scored_by_batch_resumes_and_enters_the_report(tmp_path):
-    name = f"open_water__{LEARNER}__seed0"
+@pytest.fixture(scope="module", name="rllib_cell")
+def _rllib_cell(tmp_path_factory):
+    """A one-cell grid of the RLlib learner, trained and scored: its argv, cell directory and cell record."""
+    out = tmp_path_factory.mktemp("rllib_grid")
     argv = ["--scenarios", "open_water", "--learners", LEARNER, "--seeds", "0", "--budget", "256", "--eval-episodes", "3",
-            "--eval-points", "1", "--max-time", "5", "--bootstrap-reps", "200", "--out", str(tmp_path), "--", *TINY_RLLIB]  # fmt: skip
+            "--eval-points", "1", "--max-time", "5", "--bootstrap-reps", "200", "--out", str(out), "--", *TINY_RLLIB]  # fmt: skip
     assert leaderboard.main(argv) == 0
-    directory = tmp_path / "cells" / name
-    record = json.loads((directory / leaderboard.CELL_FILE).read_text())
+    directory = out / "cells" / f"open_water__{LEARNER}__seed0"
+    return argv, directory, json.loads((directory / leaderboard.CELL_FILE).read_text())
+
+
+@pytest.mark.slow
+def test_an_rllib_cell_trains_is_scored_by_batch_and_enters_the_report(rllib_cell, tmp_path):
+    _, directory, record = rllib_cell
     assert record["policy"] == "rllib" and record["evaluation_batched"] is True
     assert record["training"]["agent_steps"] >= 256 and record["training"]["agent_steps_per_s"] > 0
     assert record["overrides"] == ["env.action_frame=heading"], "scored in the frame it was trained in"
@@ -52,10 +59,22 @@ def test_an_rllib_cell_trains_is_scored_by_batch_resumes_and_enters_the_report(t
     for batched, single in zip(record["episodes"], one_by_one.episodes["open_water"][spec]):
         assert {k: v for k, v in batched.items() if k != "seed"} == pytest.approx(single, rel=1e-6, abs=1e-9)
 
-    board = json.loads((tmp_path / "leaderboard.json").read_text())
+    board = json.loads((directory.parents[1] / "leaderboard.json").read_text())
     assert board["policies"][LEARNER]["runs"] == 1 and board["grid"]["missing"] == []
     assert isinstance(board["policies"][LEARNER]["normalized_score"]["iqm"], float)
 
+    # without its record, the cell is one to resume: its checkpoints/iter_N/ are what --resume restores
+    interrupted = tmp_path / directory.name
+    shutil.copytree(directory, interrupted, ignore=shutil.ignore_patterns(leaderboard.CELL_FILE, "throughput.json"))
+    assert cell_state(interrupted) == "interrupted"
+
+
+@pytest.mark.slow
+@pytest.mark.extended
+def test_an_interrupted_rllib_cell_resumes_from_its_checkpoint(rllib_cell):
+    """Extended: RLlib's resume is checked in CI by the tiny run of tests/train/test_rllib.py, the grid's by the SB3
+    cells of tests/train/test_leaderboard_quick.py; this one trains a second time (Ray starts again, ~20 s)."""
+    argv, directory, record = rllib_cell
     for path in (directory / leaderboard.CELL_FILE, directory / "throughput.json"):
         path.unlink()
     assert cell_state(directory) == "interrupted", "its checkpoints/iter_N/ are what --resume restores"

@@ -46,9 +46,16 @@ def _settings(run_dir: Path) -> list[str]:
     return list(json.loads((run_dir / "args.json").read_text())["set"])
 
 
-RETRAINED = ("sac", "ppo_centralized")
+RETRAINED = ("sac",)
 """The learners whose run is trained twice (:func:`test_a_retrained_run_reproduces_its_model_and_evaluations`); its second
 run then takes the checks of :func:`test_every_learner_trains_resumes_and_is_scored_deterministically_by_evaluate`."""
+
+EXTENDED_RETRAINED = ("ppo_centralized",)
+"""Learners also trained twice in the extended checks (``--extended``); CI trains them once."""
+
+SAME_RECIPE = {"residual_sac": "sac", "residual_ppo": "tests/train/test_resume.py"}
+"""Learners whose recipe module another check trains and resumes in CI (the value): their own run is an extended
+check. The registry's flags of each are parsed in CI (:func:`test_every_learner_runs_a_recipe_that_accepts_its_flags`)."""
 
 FIRST_RUN = ("--total-timesteps", "256", "--checkpoint-freq", "256")
 """The first run of every learner: 256 agent-steps, a checkpoint at the end of it."""
@@ -82,10 +89,19 @@ def _resumes_and_is_scored_deterministically_by_evaluate(name: str, run_dir: Pat
     )
     assert first == second, "a loaded model is evaluated deterministically"
     assert first[0]["return"] == scored, "the CLI and the library score the same episode"
+    if learner.module == "train.sac":  # the replay buffer: reloaded on resume, and only the newest one kept
+        checkpoints = run_dir / "checkpoints"
+        assert "no replay buffer" not in proc.stderr
+        assert sorted(p.name for p in checkpoints.glob("ckpt_replay_buffer_*")) == ["ckpt_replay_buffer_512_steps.pkl"]
+        assert (checkpoints / "ckpt_256_steps.zip").is_file(), "models and normalisation of every checkpoint are kept"
+        assert list((run_dir / "tb").glob("SAC_1/events.out.tfevents.*")), "no TensorBoard log"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [name for name in sorted(LEARNERS) if name not in RETRAINED])
+@pytest.mark.parametrize(
+    "name",
+    [pytest.param(n, marks=pytest.mark.extended) if n in SAME_RECIPE else n for n in sorted(LEARNERS) if n not in RETRAINED],
+)
 def test_every_learner_trains_resumes_and_is_scored_deterministically_by_evaluate(name, tmp_path, run_training, capsys):
     """The learners of :data:`RETRAINED` take these checks in the retrained test, on its second run."""
     learner = LEARNERS[name]
@@ -95,7 +111,7 @@ def test_every_learner_trains_resumes_and_is_scored_deterministically_by_evaluat
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", RETRAINED)
+@pytest.mark.parametrize("name", [*RETRAINED, *(pytest.param(n, marks=pytest.mark.extended) for n in EXTENDED_RETRAINED)])
 def test_a_retrained_run_reproduces_its_model_and_evaluations(name, tmp_path, run_training, capsys):
     """Same seed, same machine, one torch thread: the same weights and the same held-out evaluations, exactly.
 

@@ -1,8 +1,9 @@
-"""The SAC recipe: defaults by action mode, the residual's initial policy is NSB, a resumed run reloads its replay buffer."""
+"""The SAC recipe: defaults by action mode, the residual's initial policy is NSB, the same seed builds the same model.
+
+A resumed run reloading its replay buffer (and keeping only the newest) is checked on the SAC learner's run in
+tests/train/test_learners.py."""
 
 from __future__ import annotations
-
-import json
 
 import numpy as np
 import pytest
@@ -59,18 +60,3 @@ def test_the_same_seed_builds_the_same_model(fresh_residual):
     for name, value in model.policy.state_dict().items():
         assert torch.equal(value, again.policy.state_dict()[name]), name
     np.testing.assert_array_equal(model.action_space.sample(), again.action_space.sample())  # the seeded warm-up actions
-
-
-@pytest.mark.slow
-def test_a_resumed_run_reloads_its_replay_buffer_and_keeps_only_the_newest(tmp_path, run_training):
-    run_dir = tmp_path / "run"
-    common = ["--eval-freq", "0", "--checkpoint-freq", "128"]
-    run_training(run_dir, *common, "--total-timesteps", "256", module="train.sac")
-    checkpoints = run_dir / "checkpoints"
-    assert sorted(p.name for p in checkpoints.glob("ckpt_replay_buffer_*")) == ["ckpt_replay_buffer_256_steps.pkl"]
-    assert (checkpoints / "ckpt_128_steps.zip").is_file(), "models and normalisation of every checkpoint are kept"
-    proc = run_training(run_dir, *common, "--total-timesteps", "384", "--resume", module="train.sac")
-    assert "resuming" in proc.stderr and "no replay buffer" not in proc.stderr
-    assert sorted(p.name for p in checkpoints.glob("ckpt_replay_buffer_*")) == ["ckpt_replay_buffer_384_steps.pkl"]
-    assert json.loads((run_dir / "throughput.json").read_text())["num_timesteps"] == 384
-    assert list((run_dir / "tb").glob("SAC_1/events.out.tfevents.*")), "no TensorBoard log"

@@ -80,6 +80,16 @@ standard deviation of 13.6), so a policy that lost what it learnt fails by far. 
 model (returns -3,000 to -16,000)."""
 
 
+def _replay(path: Path, scenario: str) -> list[dict]:
+    """The episode metrics of ``path``'s model on the first SUBSET held-out seeds of ``scenario``, scored as one batch.
+
+    Batched scoring (``evaluate(batched=True)``) steps the seeds together (a third less CPU than one after the other here: 2.6 s against 3.9 s);
+    it scores the episodes of one-at-a-time evaluation to 1e-6 (tests/test_evaluation_batched.py), far inside
+    :data:`TOLERANCE`."""
+    seeds = sorted(_published(path)[scenario])[:SUBSET]
+    return evaluate([f"ppo:{path}"], [scenario], seeds, overrides=_settings(path), batched=True).episodes[scenario][f"ppo:{path}"]
+
+
 @pytest.fixture(scope="module", name="evaluations")
 def _evaluations():
     """``{(model path, scenario): [episode metrics of the first SUBSET held-out seeds]}``, evaluated once."""
@@ -87,21 +97,29 @@ def _evaluations():
 
     def get(path: Path, scenario: str) -> list[dict]:
         if (path, scenario) not in cache:
-            seeds = sorted(_published(path)[scenario])[:SUBSET]
-            result = evaluate([f"ppo:{path}"], [scenario], seeds, overrides=_settings(path))
-            cache[(path, scenario)] = result.episodes[scenario][f"ppo:{path}"]
+            cache[(path, scenario)] = _replay(path, scenario)
         return cache[(path, scenario)]
 
     return get
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
+def _first_of_each_mode() -> set[Path]:
+    """The first shipped model of each action mode: loading and replaying do not depend on the model beyond its mode."""
+    first: dict[str, Path] = {}
+    for path in SHIPPED:
+        first.setdefault(json.loads((path / "args.json").read_text())["action_mode"], path)
+    return set(first.values())
+
+
+@pytest.mark.parametrize(
+    "path",
+    [pytest.param(p, marks=() if p in _first_of_each_mode() else pytest.mark.extended) for p in SHIPPED],
+    ids=lambda p: p.name,
+)
 def test_shipped_model_evaluates_identically_twice(path, evaluations):
-    """Same machine, same seed: a freshly loaded model's episode equals the earlier one in every metric, exactly."""
+    """Same machine, same seeds: a freshly loaded model's episodes equal the earlier ones in every metric, exactly."""
     scenario = json.loads((path / "args.json").read_text())["scenario"]
-    seed = sorted(_published(path)[scenario])[0]
-    again = evaluate([f"ppo:{path}"], [scenario], [seed], overrides=_settings(path)).episodes[scenario][f"ppo:{path}"][0]
-    assert again == evaluations(path, scenario)[0]
+    assert _replay(path, scenario) == evaluations(path, scenario)
 
 
 def _scenarios_of(path: Path) -> list[str]:
