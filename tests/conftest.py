@@ -31,17 +31,17 @@ import pytest
 BACKENDS = ("numpy", "numba")
 
 _KERNEL_WARM_UP = """
-import sys
 import numpy as np
 import usv_formation_env as usv
 from usv_formation_env.kernels import PARALLEL_MIN_BATCH
-batch = PARALLEL_MIN_BATCH if sys.argv[1] == "parallel" else 1
-env = usv.batched_env(num_envs=batch, action_mode="residual", max_time=0.2)
-env.reset(seed=0)
-env.step(np.zeros((batch, env.n_vessels, 2), np.float32))
+for batch in (1, PARALLEL_MIN_BATCH):
+    env = usv.batched_env(num_envs=batch, action_mode="residual", max_time=0.2)
+    env.reset(seed=0)
+    env.step(np.zeros((batch, env.n_vessels, 2), np.float32))
 """
-"""One step of a batched env in residual mode: it runs every compiled loop (NSB, advance, observation, score)
-of the serial kind (batch 1, as the PettingZoo env) or the parallel kind (batch PARALLEL_MIN_BATCH)."""
+"""One step of a batched env in residual mode, of one episode and of PARALLEL_MIN_BATCH: it runs every compiled loop
+(NSB, advance, observation, score) in its serial version (as the PettingZoo env) and then its parallel one, which
+calls the serial loop on each chunk of episodes (and so compiles after it)."""
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -75,48 +75,42 @@ def _backend_config_fixture(backend: str) -> dict[str, Any]:
 
 
 class KernelWarmUp:
-    """Fills numba's on-disk cache with the serial and the parallel compiled loops, in two processes, as the workers start.
+    """Fills numba's on-disk cache with the compiled loops, in a process of its own, as the workers start.
 
-    A process that finds the cache empty compiles each of the eight loops it calls (about half a
-    minute of CPU each); two xdist workers started on an empty cache (a clean clone) would both
-    compile all of them, and so would every training or CLI subprocess a test starts meanwhile.
-    Compiled here first, they are loaded from the cache (under a second) by every later process.
+    A process that finds the cache empty compiles each of the eight loops it calls (the four serial
+    loops, about 50 s of CPU together, and their parallel versions, about 30 s more); two xdist
+    workers started on an empty cache (a clean clone) would both compile all of them, and so would
+    every training or CLI subprocess a test starts meanwhile. Compiled here first, they are loaded
+    from the cache (under a second) by every later process.
 
-    The two processes start in the controller's :func:`pytest_configure`; the workers start and
-    collect the tests meanwhile (importing torch, Ray and the rest, on the core the serial loops
-    leave free once compiled), and the controller waits for the processes when the first worker
-    has collected (``pytest_xdist_node_collection_finished``), before it hands out any test. A
-    failure is reported, not raised: the tests that call the loops then fail with the error.
+    The process starts in the controller's :func:`pytest_configure`; the workers start and collect
+    the tests meanwhile (importing torch, Ray and the rest, on the other core), and the controller
+    waits for it when the first worker has collected (``pytest_xdist_node_collection_finished``),
+    before it hands out any test. One process, not one per kind of loop: the parallel versions
+    call the serial loops, which a second process would compile again. A failure is reported,
+    not raised: the tests that call the loops then fail with the error.
     """
-
-    KINDS = ("serial", "parallel")
 
     def __init__(self, config: pytest.Config) -> None:
         self.config = config
         self.start = time.perf_counter()
-        self.runs = [
-            subprocess.Popen(
-                [sys.executable, "-c", _KERNEL_WARM_UP, kind],
-                cwd=config.invocation_params.dir,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.PIPE,
-                text=True,
-            )
-            for kind in self.KINDS
-        ]
+        self.run = subprocess.Popen(
+            [sys.executable, "-c", _KERNEL_WARM_UP],
+            cwd=config.invocation_params.dir,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         self.report: str | None = None
 
     def wait(self) -> str:
-        """Wait for both processes (once); the line that reports them: wall seconds since they started, or the failure."""
+        """Wait for the process (once); the line that reports it: wall seconds since it started, or the failure."""
         if self.report is None:
-            failures = []
-            for kind, run in zip(self.KINDS, self.runs):
-                err = run.communicate()[1].strip().splitlines()
-                if run.returncode:
-                    failures.append(f"the {kind} loops: exit {run.returncode}: {err[-1] if err else 'no output'}")
+            err = self.run.communicate()[1].strip().splitlines()
             self.report = (
-                f"numba kernels: compiling them while the workers started failed ({'; '.join(failures)})"
-                if failures
+                f"numba kernels: compiling them while the workers started failed "
+                f"(exit {self.run.returncode}: {err[-1] if err else 'no output'})"
+                if self.run.returncode
                 else f"numba kernels: compiled (or loaded from the cache) while the workers started and collected, "
                 f"{time.perf_counter() - self.start:.0f} s before the first test"
             )

@@ -79,10 +79,8 @@ def test_compiled_versions_equal_the_numpy_ones():
 def test_the_advance_loop_compiles_to_simd_without_libm_calls():
     """A libm call (np.cos, np.hypot, ...) in the physics or control source would make it scalar again.
 
-    Compiled serially, with the kernels' error model: the loop over a batch's episodes is the only
-    part that the parallel version (batches of ``PARALLEL_MIN_BATCH`` or more) compiles otherwise,
-    at about three times the CPU (a process compiling it serially took 17 s of CPU here, this test
-    compiling it in parallel 53 s in CI).
+    Compiled as the serial loop, with the kernels' error model: the parallel version (batches of
+    ``PARALLEL_MIN_BATCH`` or more) runs this same loop on each chunk of episodes.
     """
     pytest.importorskip("numba")
     import numba
@@ -96,7 +94,7 @@ def test_the_advance_loop_compiles_to_simd_without_libm_calls():
         f((batch, n, 3)), f((batch, n, 3)), f((batch, n)), f((batch, n)), f((batch, n)), f((batch, n, 2)), False,
         f(kernels.NUM_COEFFICIENTS), f(kernels.NUM_GAINS), f((batch, 2)), f((batch, 1, 1, 2, 2)), f((batch, 1)),
         b((batch, 1), dtype=bool), 1, 1, 0.01, 0.01, False, f((0, 0, 2)), f((batch, n, 2)), f((batch, n, n)),
-        f((batch, n, 1)),
+        f((batch, n, 1)), 0, batch,
     )  # fmt: skip
     ir = loop.inspect_llvm(loop.signatures[0])
     declared = set(re.findall(r"declare [^@]*@([\w.]+)", ir))

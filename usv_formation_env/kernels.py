@@ -39,7 +39,8 @@ Two choices make the loops fast:
   episode's vessels are held column-wise in a small work array, so that the loops over
   vessels compile to SIMD instructions (``tests/test_vecmath.py`` checks that no libm
   call is left in the advance loop);
-- batches of at least :data:`PARALLEL_MIN_BATCH` episodes run on all cores (prange).
+- batches of at least :data:`PARALLEL_MIN_BATCH` episodes run on all cores: numba's prange over one chunk
+  of episodes per thread, each chunk run by the serial loop (:func:`_loop_pair`).
 
 Importing this module imports numba; the core imports it only when a simulation uses
 ``backend="numba"`` (or ``"auto"`` with numba installed).
@@ -106,25 +107,46 @@ SOURCE_FINGERPRINT = source_fingerprint(INLINED_SOURCES)
 """Part of every compiled loop's cache stamp (see :func:`_loop_pair`)."""
 
 
+def _in_chunks(chunks, *args):
+    """The parallel version of a loop (bound to ``_SERIAL_LOOP`` by :func:`_loop_pair`): the episodes ``args[0]`` holds,
+    split into ``chunks`` chunks (one per thread), each run by the serial loop (its last two arguments: the chunk's
+    first and past-the-last episode). ``chunks`` is an argument: calling ``numba.get_num_threads`` here would make
+    the compiled function uncacheable (it reads a pointer of the threading layer)."""
+    batch = args[0].shape[0]
+    for c in numba.prange(chunks):
+        _SERIAL_LOOP(*args, batch * c // chunks, batch * (c + 1) // chunks)  # noqa: F821 (bound by _loop_pair)
+
+
 def _loop_pair(loop: Callable) -> tuple[Callable, Callable]:
-    """The serial and the parallel (prange) compiled versions of ``loop``, cached on disk.
+    """The serial and the parallel compiled versions of ``loop``, cached on disk.
+
+    ``loop`` runs the episodes ``first`` to ``last - 1`` (its last two arguments). The serial
+    version is ``loop`` compiled; the parallel version (:func:`_in_chunks`, numba's prange over
+    one chunk of episodes per thread) calls the serial one on each chunk, so that the loop's
+    body is compiled once: compiling the body again inside a prange took about three times the
+    CPU of the serial compile (188 s for the four loops against 51 s, an idle cache, one numba
+    thread), for the same machine code per episode.
 
     Two pitfalls of numba's cache are avoided here (``tests/test_kernels.py`` checks both,
     as they rely on private attributes of numba's cache):
 
     - The cache is keyed by the function's name, line, bytecode and argument types, not by
-      the compile options: the serial and the parallel version of one function would
-      share entries, and the parallel dispatcher would load (and run) the serial machine
-      code. The parallel version is compiled from a copy with its own name.
+      the compile options or the globals: the four parallel versions, copies of one function,
+      would share entries. Each is compiled from a copy with its own name (the loop's, with
+      ``_parallel``).
     - numba invalidates a cached function when its own source file changes, not when a
-      function it inlines changes: after an edit of, say, ``dynamics.py`` it would load the
-      loop compiled from the old physics. Adding :data:`SOURCE_FINGERPRINT` to the stamp
-      that numba compares on loading makes an edit of any inlined module recompile.
+      function it inlines (or, for a parallel version, the serial loop it calls) changes:
+      after an edit of, say, ``dynamics.py`` it would load the loop compiled from the old
+      physics. Adding :data:`SOURCE_FINGERPRINT` to the stamp that numba compares on loading
+      makes an edit of any inlined module recompile.
     """
-    parallel_copy = types.FunctionType(loop.__code__, loop.__globals__, loop.__name__ + "_parallel")
-    parallel_copy.__qualname__ = loop.__qualname__ + "_parallel"
     options = {"cache": True, "error_model": "numpy"}  # as _jit
-    pair = numba.njit(**options)(loop), numba.njit(parallel=True, **options)(parallel_copy)
+    serial = numba.njit(**options)(loop)
+    parallel_copy = types.FunctionType(
+        _in_chunks.__code__, {**_in_chunks.__globals__, "_SERIAL_LOOP": serial}, loop.__name__ + "_parallel"
+    )
+    parallel_copy.__qualname__ = loop.__qualname__ + "_parallel"
+    pair = serial, numba.njit(parallel=True, **options)(parallel_copy)
     for dispatcher in pair:
         # Private numba attributes: with a numba that lacks them the loops still work, with
         # numba's own (weaker) invalidation, and tests/test_kernels.py fails to say so.
@@ -294,19 +316,22 @@ _WORK_ROWS = 15
 def _advance_loop(
     eta, nu, surge_int, yaw_int, course_cmd, command, thrust, coef_array, gains_array, current,
     segments, orientation, valid, control_steps, physics_steps, dt, control_dt, limited, tau_limit,
-    tau_sq, min_ves, min_obs,
+    tau_sq, min_ves, min_obs, first, last,
 ):  # fmt: skip
-    batch, n = eta.shape[0], eta.shape[1]
+    n = eta.shape[1]
     num_obs = segments.shape[1]
     coef = to_fixed_tuple(coef_array, NUM_COEFFICIENTS)
     gains = to_fixed_tuple(gains_array, NUM_GAINS)
-    for b in numba.prange(batch):
+    # The work arrays are allocated once per call (per chunk of episodes), not per episode.
+    # One row per quantity, one column per vessel: each loop over the vessels below
+    # reads and writes consecutive memory, runs the same branch-free arithmetic (the
+    # trigonometry of usv_formation_env.vecmath) and compiles to SIMD instructions.
+    x = np.empty((_WORK_ROWS, n))
+    ves_sq = np.empty((n, n))
+    obs_sq = np.empty((n, num_obs))
+    for b in range(first, last):
         w_n = current[b, 0]
         w_e = current[b, 1]
-        # One row per quantity, one column per vessel: each loop over the vessels below
-        # reads and writes consecutive memory, runs the same branch-free arithmetic (the
-        # trigonometry of usv_formation_env.vecmath) and compiles to SIMD instructions.
-        x = np.empty((_WORK_ROWS, n))
         for i in range(n):
             x[_N, i], x[_E, i], x[_PSI, i] = eta[b, i, 0], eta[b, i, 1], eta[b, i, 2]
             x[_U, i], x[_V, i], x[_R, i] = nu[b, i, 0], nu[b, i, 1], nu[b, i, 2]
@@ -316,8 +341,8 @@ def _advance_loop(
             x[_TAU3_SQ, i] = 0.0
         # Closest approaches, tracked as (signed) squared distances: the square root of the
         # smallest square is the smallest distance, taken once per guidance step.
-        ves_sq = np.full((n, n), np.inf)
-        obs_sq = np.full((n, num_obs), np.inf)
+        ves_sq[:] = np.inf
+        obs_sq[:] = np.inf
         for _ in range(control_steps):
             if thrust:  # the command rows hold [tau1, tau3] and bypass the controller
                 for i in range(n):
@@ -389,7 +414,7 @@ def _limited_command(comp, rows, max_speed):
 
 def _nsb_loop(
     positions, offsets, sigma_bd, sigma_dot_bd, segments, orientation, valid, params, num_levels,
-    velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error,
+    velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped, error, first, last,
 ):  # fmt: skip
     safe = params[_SAFE_DISTANCE]
     lambda_b, lambda_f, lambda_o = params[_LAMBDA_B], params[_LAMBDA_F], params[_LAMBDA_O]
@@ -399,17 +424,19 @@ def _nsb_loop(
     augmented = params[_AUGMENTED] > 0.5
     max_speed = params[_MAX_SPEED]
     limited = max_speed < np.inf
-    batch, n = positions.shape[0], positions.shape[1]
+    n = positions.shape[1]
     num_obs = segments.shape[1]
     num_cand = num_obs + n
-    for b in numba.prange(batch):
-        cand = np.empty((_CAND_ROWS, num_cand))
-        cand_on = np.empty(num_cand, dtype=np.bool_)
-        order = np.empty(num_cand, dtype=np.int64)
-        null = np.empty((n, 3))
-        acc = np.zeros((n, 2))
-        comp = np.empty((num_levels + 3, 2))
-        levels = np.empty((n if limited and augmented else 0, num_levels, 2))  # the augmented levels' own components
+    # The work arrays are allocated once per call (per chunk of episodes), not per episode.
+    cand = np.empty((_CAND_ROWS, num_cand))
+    cand_on = np.empty(num_cand, dtype=np.bool_)
+    order = np.empty(num_cand, dtype=np.int64)
+    null = np.empty((n, 3))
+    acc = np.empty((n, 2))
+    comp = np.empty((num_levels + 3, 2))
+    levels = np.empty((n if limited and augmented else 0, num_levels, 2))  # the augmented levels' own components
+    for b in range(first, last):
+        acc[:] = 0.0
         mean_n, mean_e = _fleet_mean(positions, b)
         v_b[b, 0] = _barycenter_task(sigma_dot_bd[b, 0], lambda_b, sigma_bd[b, 0], mean_n)
         v_b[b, 1] = _barycenter_task(sigma_dot_bd[b, 1], lambda_b, sigma_bd[b, 1], mean_e)
@@ -565,14 +592,15 @@ def _put(out, b, i, col, fields, low, high):
 
 def _observation_loop(
     eta, nu, offsets, sigma_bd, sigma_dot_bd, nsb, has_nsb, segments, orientation, valid, k_v, k_o,
-    vessels_col, obstacles_col, nsb_col, low, high, out,
+    vessels_col, obstacles_col, nsb_col, low, high, out, first, last,
 ):  # fmt: skip
-    batch, n = eta.shape[0], eta.shape[1]
+    n = eta.shape[1]
     num_obs = segments.shape[1]
-    for b in numba.prange(batch):
-        ves = np.empty((_VESSEL_ROWS, n))
-        cand = np.empty((_CAND_ROWS, num_obs))
-        order = np.empty(max(n, num_obs), dtype=np.int64)
+    # The work arrays are allocated once per call (per chunk of episodes), not per episode.
+    ves = np.empty((_VESSEL_ROWS, n))
+    cand = np.empty((_CAND_ROWS, num_obs))
+    order = np.empty(max(n, num_obs), dtype=np.int64)
+    for b in range(first, last):
         mean_n, mean_e = _fleet_mean(eta, b)
         for i in range(n):
             ves[_COS, i] = np.cos(eta[b, i, 2])
@@ -633,11 +661,11 @@ _weighted_terms = _compile(reward.weighted_terms)
 def _score_loop(
     positions, offsets, sigma_bd, tau_ms, min_ves, min_obs, safe, hull, weights, alive,
     prev_vessel, prev_obstacle, collisions, violations, min_clearance, effort_sum,
-    fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort, terms, rewards,
+    fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort, terms, rewards, first, last,
 ):  # fmt: skip
-    batch, n = positions.shape[0], positions.shape[1]
+    n = positions.shape[1]
     num_obs = min_obs.shape[2]
-    for b in numba.prange(batch):
+    for b in range(first, last):
         mean_n, mean_e = _fleet_mean(positions, b)
         sq = 0.0
         short = 0.0
@@ -694,9 +722,14 @@ def _score_loop(
 _score_serial, _score_parallel = _loop_pair(_score_loop)
 
 
-def _loop(pair: tuple[Callable, Callable], batch: int) -> Callable:
-    """The serial or the parallel version of a loop, by batch size."""
-    return pair[1] if batch >= PARALLEL_MIN_BATCH else pair[0]
+def _run(pair: tuple[Callable, Callable], *args) -> None:
+    """Run a loop over every episode of ``args[0]``: its parallel version from :data:`PARALLEL_MIN_BATCH` episodes on,
+    else the serial one."""
+    batch = args[0].shape[0]
+    if batch >= PARALLEL_MIN_BATCH:
+        pair[1](min(batch, numba.get_num_threads()), *args)
+    else:
+        pair[0](*args, 0, batch)
 
 
 class NumbaBackend(NumpyBackend):
@@ -735,7 +768,8 @@ class NumbaBackend(NumpyBackend):
         tau_sq = np.empty((batch, n, 2))  # the loop writes every entry
         min_ves = np.empty((batch, n, n))
         min_obs = np.empty((batch, n, field.num_obstacles))
-        _loop((_serial, _parallel), batch)(
+        _run(
+            (_serial, _parallel),
             eta, nu, surge, yaw, course, np.ascontiguousarray(command), thrust, self._coefficients, self._gains,
             np.ascontiguousarray(current), np.ascontiguousarray(field.segments), np.ascontiguousarray(field.orientation),
             np.ascontiguousarray(field.valid), sim.control_steps_per_guidance, sim.physics_steps_per_control, sim.dt,
@@ -761,7 +795,8 @@ class NumbaBackend(NumpyBackend):
         source = np.empty((batch, n, num_levels), dtype=np.int64)
         dropped = np.empty((batch, n), dtype=np.int64)
         error = np.empty((batch, n))
-        _loop((_nsb_serial, _nsb_parallel), batch)(
+        _run(
+            (_nsb_serial, _nsb_parallel),
             np.ascontiguousarray(positions), np.ascontiguousarray(offsets), sigma_bd, sigma_dot_bd,
             np.ascontiguousarray(field.segments), np.ascontiguousarray(field.orientation), np.ascontiguousarray(field.valid),
             self._nsb_params, num_levels, velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped,
@@ -784,7 +819,8 @@ class NumbaBackend(NumpyBackend):
         batch, n = eta.shape[:2]
         out = np.empty((batch, n, layout.size), dtype=np.float32)
         nsb_command = np.ascontiguousarray(nsb_velocity) if has_nsb else np.zeros((batch, n, 2))
-        _loop((_observation_serial, _observation_parallel), batch)(
+        _run(
+            (_observation_serial, _observation_parallel),
             np.ascontiguousarray(eta), np.ascontiguousarray(state.nu), np.ascontiguousarray(state.offsets),
             np.ascontiguousarray(sigma_bd), np.ascontiguousarray(sigma_dot_bd), nsb_command, has_nsb,
             field.segments, field.orientation, field.valid, env.k_nearest_vessels, env.k_nearest_obstacles,
@@ -817,7 +853,8 @@ class NumbaBackend(NumpyBackend):
             tally.collisions.copy(), tally.clearance_violations.copy(), tally.min_clearance_m.copy(),
             tally.control_effort_sum.copy(),
         )  # fmt: skip
-        _loop((_score_serial, _score_parallel), batch)(
+        _run(
+            (_score_serial, _score_parallel),
             positions, np.ascontiguousarray(offsets), np.ascontiguousarray(sigma_bd), record.tau_mean_square,
             record.min_vessel_distance, record.min_obstacle_distance, config.guidance.safe_distance,
             config.vessel.hull_radius, self._term_weights, alive, tally.vessel_contact, tally.obstacle_contact, *totals,
