@@ -709,8 +709,10 @@ RESUME_OVERRIDES = (
     "torch_threads",
     "resume",
     "max_wall_time",
+    "run_dir",
 )
-"""Arguments a resumed run takes from its command line; all others come from the run's args.json."""
+"""Arguments a resumed run takes from its command line; all others come from the run's args.json (``run_dir``: a run
+moved or copied elsewhere continues where it is, and its args.json says so)."""
 
 
 def resumed_args(args: RecipeArgs, run_dir: Path) -> Any:

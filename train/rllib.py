@@ -359,8 +359,10 @@ def newest_checkpoint(run_dir: Path) -> Path | None:
 
 RESUME_OVERRIDES = (
     "total_timesteps", "max_wall_time", "resume", "progress_bar", "eval_freq", "checkpoint_freq", "address", "num_env_runners",
+    "run_dir",
 )  # fmt: skip
-"""Arguments a resumed run takes from its command line; all others come from the run's ``args.json``."""
+"""Arguments a resumed run takes from its command line; all others come from the run's ``args.json`` (``run_dir``: a
+run moved or copied elsewhere continues where it is, and its ``args.json`` says so)."""
 
 
 def stored_args(run_dir: Path) -> Args:

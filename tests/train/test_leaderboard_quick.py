@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -93,3 +94,4 @@ def test_a_cell_interrupted_in_training_resumes_from_its_last_checkpoint(quick_g
     record = json.loads((directory / leaderboard.CELL_FILE).read_text())
     assert record["training"]["resumed"] == 1 and record["training"]["agent_steps"] == leaderboard.QUICK["budget"]
     assert "resuming" in (directory / "train.log").read_text()
+    assert Path(json.loads((directory / "args.json").read_text())["run_dir"]) == directory, "the copy records where it ran"
