@@ -123,9 +123,10 @@ def _loop_pair(loop: Callable) -> tuple[Callable, Callable]:
     ``loop`` runs the episodes ``first`` to ``last - 1`` (its last two arguments). The serial
     version is ``loop`` compiled; the parallel version (:func:`_in_chunks`, numba's prange over
     one chunk of episodes per thread) calls the serial one on each chunk, so that the loop's
-    body is compiled once: compiling the body again inside a prange took about three times the
-    CPU of the serial compile (188 s for the four loops against 51 s, an idle cache, one numba
-    thread), for the same machine code per episode.
+    body is compiled once and every chunk runs the serial loop's code: compiling the body again
+    inside a prange took about three times the CPU of the serial compile (188 s of CPU for the
+    four loops against 51 s; an empty cache, one numba thread, 2026-12-17 beside two trainings;
+    29 s for the four chunked versions).
 
     Two pitfalls of numba's cache are avoided here (``tests/test_kernels.py`` checks both,
     as they rely on private attributes of numba's cache):
