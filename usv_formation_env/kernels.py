@@ -48,6 +48,7 @@ Importing this module imports numba; the core imports it only when a simulation 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import sys
 import types
@@ -108,13 +109,14 @@ SOURCE_FINGERPRINT = source_fingerprint(INLINED_SOURCES)
 
 
 def _in_chunks(chunks, *args):
-    """The parallel version of a loop (bound to ``_SERIAL_LOOP`` by :func:`_loop_pair`): the episodes ``args[0]`` holds,
-    split into ``chunks`` chunks (one per thread), each run by the serial loop (its last two arguments: the chunk's
-    first and past-the-last episode). ``chunks`` is an argument: calling ``numba.get_num_threads`` here would make
-    the compiled function uncacheable (it reads a pointer of the threading layer)."""
-    batch = args[0].shape[0]
+    """The parallel version of a loop (bound to ``_SERIAL_LOOP`` by :func:`_loop_pair`), called with the serial loop's
+    arguments after ``chunks``: its episodes ``first`` to ``last - 1`` (the last two arguments) split into ``chunks``
+    chunks (one per thread), each run by the serial loop. ``chunks`` is an argument: calling
+    ``numba.get_num_threads`` here would make the compiled function uncacheable (it reads a pointer of the threading
+    layer)."""
+    loop_args, first, count = args[:-2], args[-2], args[-1] - args[-2]
     for c in numba.prange(chunks):
-        _SERIAL_LOOP(*args, batch * c // chunks, batch * (c + 1) // chunks)  # noqa: F821 (bound by _loop_pair)
+        _SERIAL_LOOP(*loop_args, first + count * c // chunks, first + count * (c + 1) // chunks)  # noqa: F821
 
 
 def _loop_pair(loop: Callable) -> tuple[Callable, Callable]:
@@ -723,14 +725,17 @@ def _score_loop(
 _score_serial, _score_parallel = _loop_pair(_score_loop)
 
 
-def _run(pair: tuple[Callable, Callable], *args) -> None:
-    """Run a loop over every episode of ``args[0]``: its parallel version from :data:`PARALLEL_MIN_BATCH` episodes on,
-    else the serial one."""
-    batch = args[0].shape[0]
+def _loop(pair: tuple[Callable, Callable], batch: int) -> Callable:
+    """The serial or the parallel version of a loop, by batch size; both are called with the loop's arguments.
+
+    The parallel one is bound to its number of chunks (the threads, at most ``batch``). The
+    serial one is returned as it is: at a batch of one, every microsecond of the Python call
+    around the compiled loop counts (repacking the arguments into a tuple cost about 1.2 us
+    per call here, 1 % of a PettingZoo step).
+    """
     if batch >= PARALLEL_MIN_BATCH:
-        pair[1](min(batch, numba.get_num_threads()), *args)
-    else:
-        pair[0](*args, 0, batch)
+        return functools.partial(pair[1], min(batch, numba.get_num_threads()))
+    return pair[0]
 
 
 class NumbaBackend(NumpyBackend):
@@ -769,13 +774,12 @@ class NumbaBackend(NumpyBackend):
         tau_sq = np.empty((batch, n, 2))  # the loop writes every entry
         min_ves = np.empty((batch, n, n))
         min_obs = np.empty((batch, n, field.num_obstacles))
-        _run(
-            (_serial, _parallel),
+        _loop((_serial, _parallel), batch)(
             eta, nu, surge, yaw, course, np.ascontiguousarray(command), thrust, self._coefficients, self._gains,
             np.ascontiguousarray(current), np.ascontiguousarray(field.segments), np.ascontiguousarray(field.orientation),
             np.ascontiguousarray(field.valid), sim.control_steps_per_guidance, sim.physics_steps_per_control, sim.dt,
             sim.control_dt, tau_limit is not None, self._no_limit if tau_limit is None else np.ascontiguousarray(tau_limit),
-            tau_sq, min_ves, min_obs,
+            tau_sq, min_ves, min_obs, 0, batch,
         )  # fmt: skip
         if not thrust:
             ctrl = control.ControllerState(surge_integral=surge, yaw_integral=yaw, course_command=course)
@@ -796,12 +800,11 @@ class NumbaBackend(NumpyBackend):
         source = np.empty((batch, n, num_levels), dtype=np.int64)
         dropped = np.empty((batch, n), dtype=np.int64)
         error = np.empty((batch, n))
-        _run(
-            (_nsb_serial, _nsb_parallel),
+        _loop((_nsb_serial, _nsb_parallel), batch)(
             np.ascontiguousarray(positions), np.ascontiguousarray(offsets), sigma_bd, sigma_dot_bd,
             np.ascontiguousarray(field.segments), np.ascontiguousarray(field.orientation), np.ascontiguousarray(field.valid),
             self._nsb_params, num_levels, velocity, v_b, v_f, active, distance, r_hat, point, is_vessel, source, dropped,
-            error,
+            error, 0, batch,
         )  # fmt: skip
         tasks = nsb.ObstacleTasks(
             active=active, distance=distance, r_hat=r_hat, point=point, is_vessel=is_vessel, source=source, dropped=dropped
@@ -820,12 +823,11 @@ class NumbaBackend(NumpyBackend):
         batch, n = eta.shape[:2]
         out = np.empty((batch, n, layout.size), dtype=np.float32)
         nsb_command = np.ascontiguousarray(nsb_velocity) if has_nsb else np.zeros((batch, n, 2))
-        _run(
-            (_observation_serial, _observation_parallel),
+        _loop((_observation_serial, _observation_parallel), batch)(
             np.ascontiguousarray(eta), np.ascontiguousarray(state.nu), np.ascontiguousarray(state.offsets),
             np.ascontiguousarray(sigma_bd), np.ascontiguousarray(sigma_dot_bd), nsb_command, has_nsb,
             field.segments, field.orientation, field.valid, env.k_nearest_vessels, env.k_nearest_obstacles,
-            cols.vessels, cols.obstacles, cols.nsb, layout.low, layout.high, out,
+            cols.vessels, cols.obstacles, cols.nsb, layout.low, layout.high, out, 0, batch,
         )  # fmt: skip
         return out
 
@@ -854,12 +856,11 @@ class NumbaBackend(NumpyBackend):
             tally.collisions.copy(), tally.clearance_violations.copy(), tally.min_clearance_m.copy(),
             tally.control_effort_sum.copy(),
         )  # fmt: skip
-        _run(
-            (_score_serial, _score_parallel),
+        _loop((_score_serial, _score_parallel), batch)(
             positions, np.ascontiguousarray(offsets), np.ascontiguousarray(sigma_bd), record.tau_mean_square,
             record.min_vessel_distance, record.min_obstacle_distance, config.guidance.safe_distance,
             config.vessel.hull_radius, self._term_weights, alive, tally.vessel_contact, tally.obstacle_contact, *totals,
-            fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort, terms, rewards,
+            fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort, terms, rewards, 0, batch,
         )  # fmt: skip
         out = reward.reward_output(
             config.reward, fe, be, clearance, violation, vessel_contact, obstacle_contact, contacts, effort,
