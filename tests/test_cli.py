@@ -50,14 +50,6 @@ def test_reproduce_short_mission_writes_every_output(tmp_path):
     assert isinstance(metrics["collisions"], int)
 
 
-def test_reproduce_without_animation_skips_the_gif(tmp_path):
-    pytest.importorskip("matplotlib")
-    result = run_cli("reproduce", "--out", str(tmp_path), "--max-time", "1", "--no-animation")
-    assert result.returncode == 0, result.stderr
-    assert (tmp_path / "fig3_snapshots.png").exists() and (tmp_path / "metrics.json").exists()
-    assert not (tmp_path / "mission.gif").exists()
-
-
 def test_unknown_scenario_exits_2_listing_known_scenarios(tmp_path):
     result = run_cli("reproduce", "--out", str(tmp_path), "--scenario", "no-such-scenario")
     assert result.returncode == 2, result.stdout + result.stderr
@@ -167,10 +159,11 @@ def test_evaluate_with_overrides_records_them_and_runs_the_changed_mission(tmp_p
     assert payload["scenario"] == "paper2006" and payload["seeds"] == [0]
 
 
-def test_reproduce_with_overrides_records_them(tmp_path):
+def test_reproduce_with_overrides_records_them_and_without_animation_skips_the_gif(tmp_path):
     pytest.importorskip("matplotlib")
     result = run_cli("reproduce", "--out", str(tmp_path), "--max-time", "1", "--no-animation", "--set", "n_vessels=4")
     assert result.returncode == 0, result.stderr
+    assert (tmp_path / "fig3_snapshots.png").exists() and not (tmp_path / "mission.gif").exists()
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["overrides"] == ["n_vessels=4"] and metrics["config"]["n_vessels"] == 4
     assert metrics["config"]["world_sampler"] is None

@@ -1,8 +1,9 @@
 """``python -m train.leaderboard --ray``: a two-trial grid on a two-node Ray cluster on loopback, one trial failing once.
 
 The cluster (``ray.cluster_utils.Cluster``, a head and a worker node of one CPU each) binds
-every node to 127.0.0.1 (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``) and is shut down at the
-end of the test whatever happened. The failure is real: the first training process of one
+every node to 127.0.0.1 (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``), runs its workers at the
+default niceness (``RAY_worker_niceness=0``: at Ray's 15 they would wait for the other
+xdist worker's tests) and is shut down at the end of the test whatever happened. The failure is real: the first training process of one
 cell is killed (SIGKILL, by its pid) as soon as it appears, so its trial fails and Tune runs
 it again.
 """
@@ -47,6 +48,7 @@ def _training_process(run_dir: Path) -> int | None:
 def loopback_cluster(monkeypatch):
     """A two-node Ray cluster on 127.0.0.1, one CPU per node; its address."""
     monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    monkeypatch.setenv("RAY_worker_niceness", "0")  # the trials share the CPU with the other xdist worker's tests
     monkeypatch.setenv("PYTHONPATH", str(REPO))
     from ray.cluster_utils import Cluster
 

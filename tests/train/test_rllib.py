@@ -24,7 +24,9 @@ from train.rllib import FleetMultiAgentEnv, FleetPPOModule, module_spec, parse
 from usv_formation_env import cli
 
 REPO = Path(__file__).resolve().parents[2]
-LOOPBACK = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+LOOPBACK = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_worker_niceness": "0"}
+"""Every node on 127.0.0.1; Ray's workers at the default niceness, not its 15, so that they share the CPU with the
+other xdist worker's tests instead of waiting for it (docs/scale-out.md)."""
 
 
 def test_the_env_is_the_pettingzoo_env_step_for_step():
