@@ -9,10 +9,16 @@ truncated flags, every info array, and the final metrics of the finished episode
 
     python scripts/golden_trajectories.py --write    # record tests/golden/trajectories.json
     python scripts/golden_trajectories.py            # compare the tree with the record
-    python scripts/golden_trajectories.py --add-missing  # record the scenarios registered since
+    python scripts/golden_trajectories.py --add-missing  # record what the record lacks
 
 A scenario registered after the record was written is compared with nothing until
-``--add-missing`` records it (the cases already recorded stay as they were).
+``--add-missing`` records it (the cases already recorded stay as they were). Each case
+keeps a running digest after its first FIRST_CHECKPOINT steps (the quick check of
+``tests/test_golden.py`` runs that far) and every CHECKPOINT_EVERY steps (which locate a
+divergence); ``--add-missing`` also adds the first one to cases recorded before it
+existed. ``--write`` refuses to replace a record of this machine whose episodes differ
+from the tree's: a new record is for a new machine or new cases, not for a change of the
+step (``--force`` replaces it anyway).
 
 The digests are exact, so they hold only on the machine and library versions that wrote
 them (floating-point results of numpy's SIMD functions and of LLVM differ between CPUs);
@@ -28,6 +34,7 @@ import json
 import platform
 import sys
 from collections.abc import Iterator, Mapping
+from operator import itemgetter
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +46,7 @@ RECORD = Path(__file__).resolve().parents[1] / "tests" / "golden" / "trajectorie
 SEEDS = (3, 11)
 EXTRA_STEPS = 5  # steps after the automatic reset, to cover the restart
 CHECKPOINT_EVERY = 100  # a running digest every this many steps, to locate a divergence
+FIRST_CHECKPOINT = 20  # and one after this many steps ("first"): the quick check runs this far
 
 
 def machine_fingerprint() -> dict[str, str]:
@@ -88,6 +96,7 @@ def run_case(scenario: str, mode: str, backend: str, max_steps: int | None = Non
     _digest_into(digest, "reset/obs", obs)
     _digest_into(digest, "reset/infos", env.reset_infos)
     checkpoints: list[str] = []
+    first = ""
     final_metrics: dict[str, Any] = {}
     steps = env.config.simulation.guidance_steps + EXTRA_STEPS
     if max_steps is not None:
@@ -110,9 +119,11 @@ def run_case(scenario: str, mode: str, backend: str, max_steps: int | None = Non
             final_metrics = {
                 key: np.asarray(value).tolist() for key, value in infos["metrics"].items()
             }  # the finished episodes' last metrics
+        if k + 1 == FIRST_CHECKPOINT:
+            first = digest.hexdigest()[:16]
         if (k + 1) % CHECKPOINT_EVERY == 0:
             checkpoints.append(digest.hexdigest()[:16])
-    return {"digest": digest.hexdigest(), "checkpoints": checkpoints, "final_metrics": final_metrics}
+    return {"digest": digest.hexdigest(), "first": first, "checkpoints": checkpoints, "final_metrics": final_metrics}
 
 
 def run_mission_case(scenario: str, backend: str) -> dict[str, Any]:
@@ -163,6 +174,23 @@ def record_all(
     return results
 
 
+def _changed_cases(record: Path, results: dict[str, Any]) -> list[str]:
+    """The cases of an existing record of this machine whose episodes differ from ``results`` (whole digests and final
+    metrics; the checkpoints follow from the digest)."""
+    if not record.is_file():
+        return []
+    stored = json.loads(record.read_text())
+    if stored["machine"] != results["machine"]:
+        return []  # another machine's digests: nothing to compare
+    changed = [
+        key
+        for key, case in stored["env"].items()
+        if key in results["env"]
+        and (case["digest"], case["final_metrics"]) != itemgetter("digest", "final_metrics")(results["env"][key])
+    ]
+    return changed + [f"run_mission {k}" for k, v in stored["run_mission"].items() if results["run_mission"].get(k, v) != v]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--write", action="store_true", help="record the trajectories (default: compare with the record)")
@@ -181,7 +209,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--add-missing",
         action="store_true",
-        help="record, in full, only the cases the record lacks (scenarios registered since) and add them to it",
+        help="record, in full, only the cases the record lacks (scenarios registered since) and add them to it; "
+        f"add the digest after {FIRST_CHECKPOINT} steps to the cases recorded without it",
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="with --write: replace the record even where its episodes differ from this tree's",
     )
     args = parser.parse_args(argv)
     if args.add_missing:
@@ -191,17 +225,26 @@ def main(argv: list[str] | None = None) -> int:
         missing = {f"{s}/{m}/{b}" for s, m, b in cases() if args.only in f"{s}/{m}/{b}"} - set(stored["env"])
         added = record_all(keys=missing, missions=False)["env"] if missing else {}
         stored["env"].update(added)
+        firsts = [k for k, case in stored["env"].items() if "first" not in case and args.only in k]
+        for key in firsts:
+            stored["env"][key]["first"] = run_case(*key.split("/"), max_steps=FIRST_CHECKPOINT)["first"]
         args.record.write_text(json.dumps(stored, indent=1) + "\n")
-        print(f"added {len(added)} cases to {args.record}")
+        print(f"added {len(added)} cases and the first checkpoint of {len(firsts)} cases to {args.record}")
         return 0
     stored = None if args.write else json.loads(args.record.read_text())
     results = record_all(max_steps=args.steps, only=args.only, keys=None if stored is None else set(stored["env"]))
     if args.write:
         if args.steps is not None or args.only:
             parser.error("--write records every case in full: drop --steps and --only")
+        changed = _changed_cases(args.record, results)
+        if changed and not args.force:
+            print(
+                f"not written: {len(changed)} recorded cases differ from this tree ({', '.join(changed)}); --force replaces them"
+            )
+            return 1
         args.record.parent.mkdir(parents=True, exist_ok=True)
         args.record.write_text(json.dumps(results, indent=1) + "\n")
-        print(f"wrote {args.record}")
+        print(f"wrote {args.record}" + (f" (replacing {len(changed)} cases that differed)" if changed else ""))
         return 0
     unrecorded = sorted(
         f"{s}/{m}/{b}" for s, m, b in cases() if f"{s}/{m}/{b}" not in stored["env"] and args.only in f"{s}/{m}/{b}"

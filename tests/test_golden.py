@@ -5,7 +5,7 @@ scenario x action mode x backend, two seeded episodes each) and their digests. T
 are exact, so they hold only on the machine and library versions that wrote them: every
 test here skips, naming the difference, where ``machine_fingerprint()`` differs.
 
-By default every case runs its first checkpoint (100 steps of a 1,500-step mission); the
+By default every case runs to its first checkpoint (20 steps of a 1,500-step mission); the
 whole record (~15 min of CPU) is compared with ``python -m pytest tests/test_golden.py --golden-full``.
 """
 
@@ -65,9 +65,12 @@ def _stored(record: dict[str, Any], key: str) -> dict[str, Any]:
 @pytest.mark.parametrize(("scenario", "mode", "backend"), CASES)
 def test_first_steps_match_the_record(record, scenario, mode, backend):
     key = f"{scenario}/{mode}/{backend}"
-    result = golden.run_case(scenario, mode, backend, max_steps=golden.CHECKPOINT_EVERY)
-    assert result["checkpoints"] == _stored(record, key)["checkpoints"][:1], (
-        f"{key}: the first {golden.CHECKPOINT_EVERY} steps (observations, rewards, flags or infos) differ from the golden record"
+    stored = _stored(record, key)
+    if "first" not in stored:
+        pytest.skip(f"{key} was recorded without its first checkpoint: `python scripts/golden_trajectories.py --add-missing`")
+    result = golden.run_case(scenario, mode, backend, max_steps=golden.FIRST_CHECKPOINT)
+    assert result["first"] == stored["first"], (
+        f"{key}: the first {golden.FIRST_CHECKPOINT} steps (observations, rewards, flags or infos) differ from the golden record"
     )
 
 
