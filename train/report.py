@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -126,7 +127,8 @@ def plot_learning_curves(models: Sequence[Path], path: Path) -> None:
             ax.set_ylabel("mean return")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)
-    fig.suptitle("PPO with parameter sharing: deterministic return on held-out seeds during training")
+    title = "PPO with parameter sharing: deterministic return on the validation seeds during training"
+    fig.suptitle("\n".join(textwrap.wrap(title, width=int(11 * fig.get_figwidth()))), fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
