@@ -13,6 +13,9 @@ hands out the first test once it is full, so that no worker and no subprocess co
 copy; the workers run the checks marked ``slow`` first, handed out one at a time (see
 :func:`pytest_configure` and :func:`pytest_collection_modifyitems`).
 
+Every process of the tests runs one numba and one torch thread (``NUMBA_NUM_THREADS`` and ``OMP_NUM_THREADS`` are 1
+unless the environment sets them): the workers share the cores.
+
 With ``--durations=N`` (the README's command gives 20), the summary also lists the N test files
 that took longest, their tests' seconds summed (:class:`FileDurations`): where a run's time goes
 beyond its slowest single tests.
@@ -21,12 +24,22 @@ beyond its slowest single tests.
 from __future__ import annotations
 
 import importlib.util
+import os
 import subprocess
 import sys
 import time
 from typing import Any
 
 import pytest
+
+for _variable in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
+"""One thread per process, in the tests and every process they start (set before numba or torch is imported; a value
+in the environment wins). The README's command runs one xdist worker per core: two busy workers whose numba parallel
+loops or torch intra-op threads each wanted both cores would make their threads wait for each other. Seen here: the
+batched replay of a shipped model on two ``funnel_faults`` seeds (16 observers with degraded sensing, so numba's
+parallel loops) took 21 s beside a training against 7 s one seed at a time. The parallel loops still run, on one
+chunk; ``tests/test_kernels.py`` runs them on several chunks."""
 
 BACKENDS = ("numpy", "numba")
 

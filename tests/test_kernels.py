@@ -11,6 +11,8 @@ from usv_formation_env.simulation import resolve_backend
 
 pytest.importorskip("numba")
 
+from usv_formation_env import kernels  # needs numba
+
 OBSTACLES = [
     {"type": "segment", "start": (30.0, -20.0), "end": (35.0, 25.0)},
     {"type": "point", "position": (-10.0, 5.0)},
@@ -61,7 +63,11 @@ def test_one_guidance_step_agrees(controller, thrust):
     assert rec_a.min_obstacle_distance[0, 0, 2] < 0.0  # signed distance inside the polygon
 
 
-def test_numba_mission_is_deterministic_and_independent_of_batch():
+@pytest.mark.parametrize("threads", [1, 3])
+def test_numba_mission_is_deterministic_and_independent_of_batch(threads, monkeypatch):
+    """The parallel loops on one chunk and on three uneven ones (20 episodes; the tests run one numba thread, so the
+    chunks are counted as if there were three threads, and run one after the other) give the serial loops' states."""
+    monkeypatch.setattr(kernels.numba, "get_num_threads", lambda: threads)
     _, sim = _pair()
     big = FleetSimulation(sim.config, batch_size=20)  # runs on the parallel loop
     state_big = big.reset(list(range(20)))

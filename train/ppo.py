@@ -778,16 +778,16 @@ def train(args: RecipeArgs, recipe: Recipe) -> int:
     eval_seconds), the env's share of the time that is neither evaluation nor the env
     measurement (checkpoints included), all of this invocation (a resumed run: its own part).
     """
-    import stable_baselines3
-    import torch
-
-    torch.set_num_threads(args.torch_threads)
     run_dir = Path(args.run_dir)
     resume = last_checkpoint(run_dir) if args.resume else None
     if args.resume and resume is None:
         print(f"--resume: no checkpoint in {run_dir / 'checkpoints'}; starting a new run", file=sys.stderr)
     if resume is None and (run_dir / "evaluations.csv").exists():
         raise SystemExit(f"{run_dir} already holds a run: pass --resume to continue it or choose another --run-dir")
+    import stable_baselines3  # after the checks above: a refused run is refused in a second, not after torch's import
+    import torch
+
+    torch.set_num_threads(args.torch_threads)
     wall_offset = 0.0
     if resume is not None:
         args = resumed_args(args, run_dir)

@@ -1,7 +1,10 @@
-"""Helpers of the training tests: a tiny training run of ``train/ppo.py`` in a subprocess."""
+"""Helpers of the training tests: a tiny training run of ``train/ppo.py`` (or another recipe), in this process or a fresh one."""
 
 from __future__ import annotations
 
+import contextlib
+import importlib
+import io
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -37,16 +40,43 @@ BUDGETS = {"train.sac": SAC_TINY}
 
 
 def train(
-    run_dir: Path, *extra: str, timeout: float = 120.0, module: str = "train.ppo", flags: Sequence[str] = ()
+    run_dir: Path,
+    *extra: str,
+    timeout: float = 120.0,
+    module: str = "train.ppo",
+    flags: Sequence[str] = (),
+    fresh_process: bool = False,
 ) -> subprocess.CompletedProcess:
     """Run ``python -m MODULE *flags BUDGET --run-dir RUN_DIR *extra`` with the module's tiny budget (default ``train.ppo``).
 
     ``flags`` (a learner's) come before the budget, ``extra`` after it. The test fails with the output if the run fails.
+    By default the recipe's ``main`` runs in the test's process, its output captured: a fresh process would spend
+    4-9 s importing torch, its compiler stack (which the first optimizer imports) and stable-baselines3 before a
+    run of a second. ``fresh_process=True`` runs the command itself (with ``timeout``), as
+    ``tests/train/test_learners.py`` does for every recipe: the ``python -m`` entry, and reproducibility across
+    processes.
     """
-    cmd = [sys.executable, "-m", module, *flags, *BUDGETS.get(module, TINY), "--run-dir", str(run_dir), *extra]
-    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=timeout)
+    argv = [*flags, *BUDGETS.get(module, TINY), "--run-dir", str(run_dir), *extra]
+    cmd = [sys.executable, "-m", module, *argv]
+    if fresh_process:
+        proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=timeout)
+    else:
+        proc = _in_this_process(cmd, module, argv)
     assert proc.returncode == 0, f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
     return proc
+
+
+def _in_this_process(cmd: list[str], module: str, argv: list[str]) -> subprocess.CompletedProcess:
+    """``importlib.import_module(module).main(argv)``, its stdout and stderr captured, as a finished process."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = importlib.import_module(module).main(argv)
+        except SystemExit as exc:  # argparse and the recipes' refusals
+            code = exc.code if isinstance(exc.code, int) else 1
+            if exc.code is not None and not isinstance(exc.code, int):
+                print(exc.code, file=sys.stderr)
+    return subprocess.CompletedProcess(cmd, code or 0, out.getvalue(), err.getvalue())
 
 
 @pytest.fixture(scope="session")

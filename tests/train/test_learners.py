@@ -106,7 +106,7 @@ def test_every_learner_trains_resumes_and_is_scored_deterministically_by_evaluat
     """The learners of :data:`RETRAINED` take these checks in the retrained test, on its second run."""
     learner = LEARNERS[name]
     run_dir = tmp_path / name
-    run_training(run_dir, *FIRST_RUN, "--eval-freq", "0", module=learner.module, flags=learner.flags)
+    run_training(run_dir, *FIRST_RUN, "--eval-freq", "0", module=learner.module, flags=learner.flags, fresh_process=True)
     _resumes_and_is_scored_deterministically_by_evaluate(name, run_dir, run_training, capsys)
 
 
@@ -123,7 +123,7 @@ def test_a_retrained_run_reproduces_its_model_and_evaluations(name, tmp_path, ru
     learner = LEARNERS[name]
     runs = [tmp_path / "first", tmp_path / "second"]
     for run_dir in runs:
-        run_training(run_dir, *FIRST_RUN, "--eval-freq", "128", module=learner.module, flags=learner.flags)
+        run_training(run_dir, *FIRST_RUN, "--eval-freq", "128", module=learner.module, flags=learner.flags, fresh_process=True)
     rows = []
     for run_dir in runs:
         with open(run_dir / "evaluations.csv", newline="") as f:

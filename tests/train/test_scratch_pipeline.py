@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -103,16 +101,11 @@ def test_set_is_repeatable_and_adds_to_a_sibling_recipes_overrides():
         parse_args([], {"gama": 0.9})
 
 
-def test_scratch_recipe_run_is_loadable_only_in_its_action_frame(tmp_path):
+def test_scratch_recipe_run_is_loadable_only_in_its_action_frame(tmp_path, run_training):
     from baselines.ppo import PPOPolicy
 
     run_dir = tmp_path / "scratch"
-    cmd = [sys.executable, "-m", "train.ppo_scratch", "--num-envs", "1", "--n-steps", "32", "--batch-size", "128",
-           "--max-time", "3", "--eval-max-time", "3", "--eval-episodes", "1", "--eval-seeds", "900000-900001",
-           "--throughput-seconds", "0.2", "--no-progress-bar", "--run-dir", str(run_dir), "--total-timesteps", "512",
-           "--set", "obstacles=[]"]  # fmt: skip
-    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    run_training(run_dir, "--total-timesteps", "512", "--set", "obstacles=[]", module="train.ppo_scratch")
     env_config = json.loads((run_dir / "env_config.json").read_text())
     assert env_config["action_frame"] == "heading"
     with pytest.raises(ValueError, match=r"EnvConfig.action_frame='heading'.*--set env.action_frame=heading"):
