@@ -201,10 +201,16 @@ def test_cli_evaluate_prints_the_table_and_writes_the_files(tmp_path):
     assert (tmp_path / "eval.csv").exists()
 
 
-def test_cli_evaluate_errors():
-    ppo = run_cli("--policy", "ppo:runs/missing", "--episodes", "1", "--max-time", "0.2")
-    assert ppo.returncode == 2 and "no PPO model" in ppo.stderr
-    bad = run_cli("--policy", "nsb", "--policy", "simulated_annealing", "--episodes", "1")
-    assert bad.returncode == 2 and "unknown policy 'simulated_annealing'" in bad.stderr
-    scenario = run_cli("--scenario", "atlantis", "--episodes", "1")
-    assert scenario.returncode == 2 and "unknown scenario 'atlantis'" in scenario.stderr
+def test_cli_evaluate_errors(capsys):
+    """Bad policies and scenarios exit 2 with a message (the CLI's main in this process; tests/test_cli.py runs the
+    console command in subprocesses)."""
+    from usv_formation_env.cli import main
+
+    for args, message in (
+        (("--policy", "ppo:runs/missing", "--max-time", "0.2"), "no PPO model"),
+        (("--policy", "nsb", "--policy", "simulated_annealing"), "unknown policy 'simulated_annealing'"),
+        (("--scenario", "atlantis"), "unknown scenario 'atlantis'"),
+    ):
+        assert main(["evaluate", *args, "--episodes", "1"]) == 2, args
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err, err
