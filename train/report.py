@@ -100,7 +100,8 @@ def markdown(result: Any, comparison: dict[str, Any], models: Sequence[Path]) ->
 
 
 def plot_learning_curves(models: Sequence[Path], path: Path) -> None:
-    """Held-out return during training: a row per model, a column per evaluation scenario, NSB on the same seeds."""
+    """Validation return during training (each run's evaluations.csv): a row per model, a column per evaluation
+    scenario, NSB on the same seeds."""
     import matplotlib
 
     matplotlib.use("Agg")
