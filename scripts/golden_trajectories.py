@@ -34,7 +34,6 @@ import json
 import platform
 import sys
 from collections.abc import Iterator, Mapping
-from operator import itemgetter
 from pathlib import Path
 from typing import Any
 
@@ -174,21 +173,20 @@ def record_all(
     return results
 
 
+def differing(stored: dict[str, Any], results: dict[str, Any]) -> list[str]:
+    """The cases that both hold whose whole episodes differ: the env cases' digests (of everything the env returned,
+    the final metrics included) and the ``run_mission`` records."""
+    env = [k for k, case in results["env"].items() if k in stored["env"] and stored["env"][k]["digest"] != case["digest"]]
+    missions = [k for k, v in results["run_mission"].items() if k in stored["run_mission"] and stored["run_mission"][k] != v]
+    return env + [f"run_mission {k}" for k in missions]
+
+
 def _changed_cases(record: Path, results: dict[str, Any]) -> list[str]:
-    """The cases of an existing record of this machine whose episodes differ from ``results`` (whole digests and final
-    metrics; the checkpoints follow from the digest)."""
+    """:func:`differing` against the record ``--write`` would replace, if it is this machine's (else nothing)."""
     if not record.is_file():
         return []
     stored = json.loads(record.read_text())
-    if stored["machine"] != results["machine"]:
-        return []  # another machine's digests: nothing to compare
-    changed = [
-        key
-        for key, case in stored["env"].items()
-        if key in results["env"]
-        and (case["digest"], case["final_metrics"]) != itemgetter("digest", "final_metrics")(results["env"][key])
-    ]
-    return changed + [f"run_mission {k}" for k, v in stored["run_mission"].items() if results["run_mission"].get(k, v) != v]
+    return differing(stored, results) if stored["machine"] == results["machine"] else []
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -258,8 +256,7 @@ def main(argv: list[str] | None = None) -> int:
             k for k, v in results["env"].items() if v["checkpoints"] != stored["env"][k]["checkpoints"][: len(v["checkpoints"])]
         ]
     else:
-        bad = [k for k in results["env"] if stored["env"][k]["digest"] != results["env"][k]["digest"]]
-        bad += [f"run_mission {k}" for k in results["run_mission"] if stored["run_mission"][k] != results["run_mission"][k]]
+        bad = differing(stored, results)
     for key in bad:
         print(f"MISMATCH {key}")
     print("all equal" if not bad else f"{len(bad)} mismatches")

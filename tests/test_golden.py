@@ -102,14 +102,15 @@ def test_run_mission_matches_the_record(record, backend):
 
 
 def test_a_new_record_refuses_to_replace_episodes_that_changed(tmp_path):
-    """``--write`` compares the record it would replace (same machine): a changed digest or final metric is named."""
+    """``--write`` compares the record it would replace (same machine): a case whose episodes changed is named (its
+    digest covers everything the env returned, the final metrics included), a changed checkpoint list alone is not."""
     here = golden.machine_fingerprint()
     case = {"digest": "a" * 64, "first": "a" * 16, "checkpoints": ["a" * 16], "final_metrics": {"return": [-1.0]}}
     record = tmp_path / "trajectories.json"
     record.write_text(json.dumps({"machine": here, "env": {"x/velocity/numba": case}, "run_mission": {"paper2006/numba": 1}}))
     same = {"machine": here, "env": {"x/velocity/numba": dict(case, checkpoints=[])}, "run_mission": {"paper2006/numba": 1}}
     assert golden._changed_cases(record, same) == []
-    changed = {**same, "env": {"x/velocity/numba": dict(case, final_metrics={"return": [-2.0]})}, "run_mission": {}}
+    changed = {**same, "env": {"x/velocity/numba": dict(case, digest="b" * 64)}, "run_mission": {}}
     assert golden._changed_cases(record, changed) == ["x/velocity/numba"]
     elsewhere = {**changed, "machine": {**here, "cpu": "another CPU"}}
     assert golden._changed_cases(record, elsewhere) == [], "another machine's digests are not compared"

@@ -72,10 +72,11 @@ def _in_this_process(cmd: list[str], module: str, argv: list[str]) -> subprocess
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
             code = importlib.import_module(module).main(argv)
-        except SystemExit as exc:  # argparse and the recipes' refusals
-            code = exc.code if isinstance(exc.code, int) else 1
-            if exc.code is not None and not isinstance(exc.code, int):
-                print(exc.code, file=sys.stderr)
+        except SystemExit as exc:  # argparse and the recipes' refusals; a message exits 1, as the interpreter does
+            code = exc.code
+            if code is not None and not isinstance(code, int):
+                print(code, file=sys.stderr)
+                code = 1
     return subprocess.CompletedProcess(cmd, code or 0, out.getvalue(), err.getvalue())
 
 

@@ -3,9 +3,9 @@
 The cluster (``ray.cluster_utils.Cluster``, a head and a worker node of one CPU each) binds
 every node to 127.0.0.1 (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``), runs its workers at the
 default niceness (``RAY_worker_niceness=0``: at Ray's 15 they would wait for the other
-xdist worker's tests) and is shut down at the end of the test whatever happened. The failure is real: the first training process of one
-cell is killed (SIGKILL, by its pid) as soon as it appears, so its trial fails and Tune runs
-it again.
+xdist worker's tests) and is shut down at the end of the test whatever happened. The failure
+is real: the first training process of one cell is killed (SIGKILL, by its pid) as soon as
+it appears, so its trial fails and Tune runs it again.
 """
 
 from __future__ import annotations
